@@ -54,6 +54,18 @@ def _schema():
                       ("host_mono", f64), ("host_wall", f64), ("segment", pa.int32())])
 
 
+# The six sample columns are stored PLAIN and uncompressed: their low bits are sensor noise, so
+# Snappy and dictionary encoding gain ~4 % and cost a third of every read back (see
+# analysis.io.parquet.write); counters, segment and the clocks keep Snappy with dictionaries.
+_SAMPLES = ("gx", "gy", "gz", "ax", "ay", "az")
+
+
+def _parquet_options() -> dict:
+    other = [c for c in layout.COLUMNS if c not in _SAMPLES]
+    return {"compression": {c: ("none" if c in _SAMPLES else "snappy") for c in layout.COLUMNS},
+            "use_dictionary": other}
+
+
 def _why(e: OSError) -> str:
     if e.errno == errno.ENOSPC:
         return "disk full (No space left on device)"
@@ -318,7 +330,7 @@ class RunStore:
         tmp = self.data_dir / f".tmp-{final.name}"
         try:
             with open(tmp, "wb") as fh:
-                pq.write_table(table, fh, compression="snappy")
+                pq.write_table(table, fh, **_parquet_options())
                 fh.flush()
                 os.fsync(fh.fileno())
             os.replace(tmp, final)
@@ -408,7 +420,7 @@ class RunStore:
         schema = _schema()
         try:
             with open(tmp, "wb") as fh:
-                with pq.ParquetWriter(fh, schema, compression="snappy") as w:
+                with pq.ParquetWriter(fh, schema, **_parquet_options()) as w:
                     pending, rows = [], 0
                     for p in paths:
                         t = pq.read_table(p, schema=schema)

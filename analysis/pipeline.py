@@ -311,9 +311,13 @@ def _provenance(meta: dict) -> dict:
 class _WarmUp:
     """Imports the numeric modules and loads their compiled kernels in a helper thread.
 
-    That is ~0.5 s of Python (numba's start-up, scipy.special, ~20 kernels from numba's on-disk
-    cache) that needs no data; a reader spends most of its time outside the GIL (Arrow decoding
-    Parquet, numpy copying), so the two overlap. The thread is always joined before
+    That is ~0.6 s of Python (numba's start-up, ~20 kernels from numba's on-disk cache,
+    scipy.special) that needs no data. It overlaps the reading of the file (readers spend most of
+    their time outside the GIL: Arrow decoding Parquet, numpy copying) and then the first numeric
+    steps, which run in ``nogil`` kernels: the kernels are loaded in the order the pipeline needs
+    them (checks, deviation, fit) and scipy.special, first needed for the confidence intervals,
+    last. A kernel the pipeline reaches before the helper does is loaded by whichever thread comes
+    first (numba serialises that under its compiler lock). The thread is always joined before
     :func:`analyze_path` returns; a failure in it is ignored (the real calls then do the work and
     raise whatever there is to raise).
     """
@@ -325,13 +329,18 @@ class _WarmUp:
     @staticmethod
     def _run():
         try:
-            from analysis.deviation import kernels as dev_kernels
             from analysis.noise import _kernels as check_kernels
-            from analysis.noise import checks, fit  # noqa: F401
+            from analysis.noise import checks  # noqa: F401
 
             check_kernels.warm_up()
+            from analysis.deviation import kernels as dev_kernels
+            from analysis.noise import fit
+
             dev_kernels.warm_up()
             fit.warm_up()
+            from analysis import chi2
+
+            chi2.warm_up()
         except Exception:  # noqa: BLE001 - only a head start; the real calls report errors
             pass
 
@@ -356,9 +365,13 @@ def analyze_path(path, format=None, *, progress=None, calibration=None, read_opt
         ropts.setdefault("progress", lambda f, msg: progress(0.05 * f, msg))
     warm = _WarmUp()
     try:
-        rec = io.read(path, format, **ropts)
+        return _analyze_path(path, format, io, ropts, progress, calibration, options)
     finally:
         warm.join()
+
+
+def _analyze_path(path, format, io, ropts, progress, calibration, options):
+    rec = io.read(path, format, **ropts)
     if calibration is not None:
         try:
             from analysis import calibration as cal

@@ -23,7 +23,7 @@ large-edf approximation. We use exact quantiles at the confidence asked for.
 from __future__ import annotations
 
 import numpy as np
-from scipy import special  # not scipy.stats: its import alone costs 0.6 s of every fresh process
+from analysis import chi2  # scipy.special, imported on first use (not scipy.stats: 0.6 s of import)
 
 from analysis.deviation import noise_id
 from analysis.deviation.edf import greenhall_edf, totdev_edf
@@ -62,9 +62,8 @@ def chi2_interval(dev, edf, confidence: float):
     edf = np.asarray(edf, dtype=float)
     p = (1.0 - confidence) / 2.0
     with np.errstate(invalid="ignore", divide="ignore"):
-        # chi2.isf(p, k) = 2 Q^-1(k/2, p), chi2.ppf(p, k) = 2 P^-1(k/2, p) (regularised incomplete gamma)
-        lo = dev * np.sqrt(edf / (2.0 * special.gammainccinv(edf / 2.0, p)))
-        hi = dev * np.sqrt(edf / (2.0 * special.gammaincinv(edf / 2.0, p)))
+        lo = dev * np.sqrt(edf / chi2.isf(p, edf))
+        hi = dev * np.sqrt(edf / chi2.ppf(p, edf))
     return lo, hi
 
 

@@ -321,12 +321,17 @@ def total_sumsq(x: np.ndarray, m: np.ndarray, workers: int | None = None) -> np.
 
 def warm_up() -> None:
     """Load the compiled kernels (numba's on-disk cache) for the argument types of a typical call
-    (2-D column-major and 1-D rate samples; phase rows; the interval statistics), on tiny inputs,
-    so a helper thread can do it while a file is being read (``analysis.pipeline.analyze_path``)."""
-    from analysis.deviation.api import oadev
+    (2-D column-major and 1-D rate samples; phase rows; the noise identification), on tiny
+    inputs, so a helper thread can do it while a file is being read
+    (``analysis.pipeline.analyze_path``). The chi-squared quantiles (scipy.special) are not
+    touched: the pipeline loads them last (``analysis.chi2.warm_up``)."""
+    from analysis.deviation import noise_id
 
     y = np.asfortranarray(np.random.default_rng(0).standard_normal((96, 2)))
-    oadev(y, 1.0, "freq", "octave", confidence=0.95)
-    oadev(np.ascontiguousarray(y[:, 0]), 1.0, "freq", "octave", confidence=0.95)
-    x = np.cumsum(y[:, 0])
-    _nb_diff.strided_large(x, np.array([4, 8], dtype=np.int64), 2, 0, 1, np.zeros(2))
+    m = np.array([1, 2, 4], dtype=np.int64)
+    x = to_phase(y, 1.0, "freq", 1)
+    to_phase(np.ascontiguousarray(y[:, 0]), 1.0, "freq", 1)
+    allan_sumsq(x[0], m, workers=1)
+    noise_id.identify_many("oadev", x[0], m, 97 - 2 * m)  # lag-1 ACF sweep
+    noise_id.identify_many("oadev", x[0], np.array([8], dtype=np.int64), np.array([81]))  # B1, R(n)
+    _nb_diff.strided_large(np.cumsum(y[:, 0]), np.array([4, 8], dtype=np.int64), 2, 0, 1, np.zeros(2))

@@ -131,8 +131,16 @@ def read(path, **_) -> Recording:
     return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
 
 
-def write(rec: Recording, path, *, compression: str = "snappy", row_group_size: int = 1 << 20, **_) -> None:
-    """Write ``t``, the channels and ``temp`` (float64); JSON-able ``rec.meta`` goes in the schema metadata."""
+def write(rec: Recording, path, *, compression: str | None = None, row_group_size: int = 1 << 20, **_) -> None:
+    """Write ``t``, the channels and ``temp`` (float64); JSON-able ``rec.meta`` goes in the schema metadata.
+
+    By default the float columns are stored PLAIN and uncompressed (``compression`` names one
+    codec for all columns instead, e.g. ``"snappy"``, pyarrow's default). Why: sensor samples
+    are noise in their low bits, so Snappy saves ~4 % of the 12 h, 200 Hz bench record (467 MB
+    against 484 MB) and dictionary encoding gives up after the first page, while decoding them
+    costs a third of reading the file back (io.read of that record: 0.46 s Snappy, 0.33 s plain;
+    ``python -m bench analyze`` prints both).
+    """
     import json
 
     import pyarrow as pa
@@ -149,4 +157,7 @@ def write(rec: Recording, path, *, compression: str = "snappy", row_group_size: 
         table = table.replace_schema_metadata({"imunoise": meta})
     except (TypeError, ValueError):
         pass
-    pq.write_table(table, path, compression=compression, row_group_size=row_group_size)
+    if compression is None:
+        pq.write_table(table, path, compression="none", use_dictionary=False, row_group_size=row_group_size)
+    else:
+        pq.write_table(table, path, compression=compression, row_group_size=row_group_size)

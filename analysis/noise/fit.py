@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 import math
 
 import numpy as np
-from scipy import special  # not scipy.stats (0.6 s of import per process) nor scipy.optimize (0.1 s)
+from analysis import chi2 as _chi2  # scipy.special on first use; not scipy.stats (0.6 s of import) nor scipy.optimize (0.1 s)
 
 from analysis.noise import _fitkernels
 from analysis.noise.covariance import avar_covariance
@@ -294,7 +294,7 @@ def _reason(term: str, tau: np.ndarray, duration: float) -> str:
 
 def _chi2_ppf(q: float, k: float) -> float:
     """Quantile of chi-squared with k degrees of freedom: 2 P^-1(k/2, q)."""
-    return 2.0 * float(special.gammaincinv(k / 2.0, q))
+    return float(_chi2.ppf(q, k))
 
 
 def _weak(term: str, lr: float, confidence: float) -> str:
@@ -443,7 +443,7 @@ def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra) -> NoiseFit
         """Goodness of fit (the chi-squared part of phi) and the profile threshold it implies."""
         chi2 = prob.chi2(full[active])
         dof = max(T - int(np.count_nonzero(full[active] > 0)), 1)
-        p = float(special.chdtrc(dof, chi2))  # chi2.sf(chi2, dof)
+        p = _chi2.sf(chi2, dof)
         infl = max(1.0, chi2 / dof) if p < 0.05 else 1.0
         return dof, p, infl, _chi2_ppf(confidence, 1) * infl
 
