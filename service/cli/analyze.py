@@ -36,13 +36,29 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+#: keys ``-O`` may not set: ``analysis.io.read(path, format, **options)`` takes the first two itself
+#: (FILE and ``--format``), and ``analyze_path`` passes the reader its own ``progress`` callback
+RESERVED = {
+    "path": "the recording is the FILE argument",
+    "format": "use --format",
+    "progress": "imunoise passes the reader its own progress callback",
+}
+
+
 def _reader_options(args) -> dict:
-    """``--topic`` and ``-O KEY=VALUE`` as keyword arguments of the reader (numbers parsed)."""
+    """``--topic`` and ``-O KEY=VALUE`` as keyword arguments of the reader (numbers parsed).
+
+    Raises ``ValueError`` (one line for the user) for an item without ``=`` and for a key of
+    :data:`RESERVED`.
+    """
     opts = {}
     for item in args.option:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ValueError(f"--option wants KEY=VALUE, got {item!r}")
+        name = key.strip().replace("-", "_")
+        if name in RESERVED:
+            raise ValueError(f"-O {name} is reserved, not a reader option ({RESERVED[name]})")
         v: object = value
         for conv in (int, float):
             try:
@@ -50,7 +66,7 @@ def _reader_options(args) -> dict:
                 break
             except ValueError:
                 pass
-        opts[key.strip().replace("-", "_")] = v
+        opts[name] = v
     if args.topic:
         opts["topic"] = args.topic
     return opts
@@ -113,12 +129,13 @@ def run(args) -> int:
     from analysis.errors import InputError
     from analysis.pipeline import analyze_path
 
+    read_options = _reader_options(args)  # a bad -O fails before any work
     if not os.path.exists(args.file):
         raise InputError(args.file, "no such file or directory")
     cb, bar = _progress_bar(args)
     try:
         doc = analyze_path(args.file, args.format, progress=cb, calibration=args.calibration,
-                           read_options=_reader_options(args), trim_warmup=args.trim_warmup, channels=args.channels)
+                           read_options=read_options, trim_warmup=args.trim_warmup, channels=args.channels)
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,62 @@
+"""``imunoise analyze -O KEY=VALUE``: reader options, and the keys the pipeline passes itself."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from analysis import io
+from analysis.simulate import static_recording
+
+BIN = Path(sys.executable).with_name("imunoise")
+
+
+def run(*args):
+    env = dict(os.environ)
+    env.pop("IMUNOISE_DEBUG", None)
+    return subprocess.run([str(BIN), "analyze", *map(str, args)], capture_output=True, text=True, env=env,
+                          timeout=300)
+
+
+@pytest.fixture(scope="module")
+def csv_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("opts") / "static.csv"
+    io.write(static_recording(600, 100.0, seed=3), p)
+    return p
+
+
+@pytest.mark.parametrize("option,key,quiet", [("progress=1", "progress", False), ("progress=1", "progress", True),
+                                              ("path=x.csv", "path", True), ("format=npz", "format", False),
+                                              ("progress=", "progress", True), (" progress =1", "progress", True)])
+def test_reserved_key_is_refused_in_one_line(csv_file, tmp_path, option, key, quiet):
+    out = tmp_path / "o.json"
+    r = run(csv_file, "-O", option, "--json", out, *(["-q"] if quiet else []))
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("imunoise: error:"), r.stderr
+    assert f"-O {key}" in lines[0] and "reserved" in lines[0]
+    assert not out.exists()
+
+
+def test_reader_options_still_reach_the_reader(tmp_path):
+    # generic CSV in deg/s and g, told so with -O: the same numbers as the SI file
+    rec = static_recording(600, 100.0, seed=4)
+    si, gen = tmp_path / "si.csv", tmp_path / "gen.csv"
+    io.write(rec, si, digits=None)
+    io.write(rec, gen, format="generic-csv", columns="t=time,gx=wx,gy=wy,gz=wz,ax=fx,ay=fy,az=fz",
+             gyro_unit="deg/s", accel_unit="g", digits=None)
+    text = gen.read_text().splitlines()
+    assert text[0].split(",")[1] == "wx"  # no unit in the names: only -O can tell the reader
+    a = run(si, "-q", "--json", "-")
+    b = run(gen, "-q", "--format", "generic-csv", "-O", "gyro_unit=deg/s", "-O", "accel-unit=g",
+            "-O", "columns=t=time,gx=wx,gy=wy,gz=wz,ax=fx,ay=fy,az=fz", "--json", "-")
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    import json
+
+    ja, jb = json.loads(a.stdout), json.loads(b.stdout)
+    for ch in ("gx", "az"):
+        na, nb = ja["channels"][ch]["terms"]["N"]["value"], jb["channels"][ch]["terms"]["N"]["value"]
+        assert nb == pytest.approx(na, rel=1e-9)
