@@ -72,13 +72,6 @@ def _reader_options(args) -> dict:
     return opts
 
 
-def _atomic_write(path: str, text: str) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def _progress_bar(args):
     if args.quiet:
         return None, None
@@ -139,15 +132,17 @@ def run(args) -> int:
     finally:
         if bar is not None:
             bar.close()
+    from analysis._files import atomic_write  # whole or not at all; the error names the file
+
     text = json.dumps(doc, indent=1, allow_nan=False)
     if args.json == "-":
         sys.stdout.write(text + "\n")
     elif args.json:
-        _atomic_write(args.json, text)
+        atomic_write(args.json, text)
     if args.html:
         from analysis.report import html
 
-        _atomic_write(args.html, html(doc))
+        atomic_write(args.html, html(doc))
     if not args.quiet and args.json != "-":
         from analysis.report.table import text_table
 
