@@ -33,15 +33,12 @@ import numpy as np
 from analysis.errors import InputError
 from analysis.io import _common
 from analysis.io._fastcsv import Group, read_numeric
+from analysis.si import G0, G_UNITS, GYRO_UNITS, TIME_UNITS  # noqa: F401 - re-exported
 from analysis.types import CHANNELS, Recording
 
 NAME = "generic-csv"
 
-GYRO_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "dps": np.pi / 180.0, "mrad/s": 1e-3,
-              "deg/h": np.pi / 180.0 / 3600.0, "rpm": 2.0 * np.pi / 60.0, "rev/s": 2.0 * np.pi}
-ACCEL_UNITS = {"m/s^2": 1.0, "g": None, "mg": None, "ug": None}  # g-based: factor from g0
-TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
-G0 = 9.80665
+ACCEL_UNITS = {"m/s^2": 1.0, **dict.fromkeys(G_UNITS)}  # g-based: factor from g0 (_accel_factor)
 
 _AXES = "xyz"
 _GYRO_STEMS = ("g", "gyro", "gyr", "gyroscope", "w", "omega", "angular_velocity", "rate", "w_rs_s", "gyro_rad",
@@ -291,7 +288,7 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
         inferred["t"] = f"k / {float(rate_hz):g} Hz (no time column)"
     gyro_u, accel_u = units.get("gyro", "rad/s"), units.get("accel", "m/s^2")
     gf = GYRO_UNITS[gyro_u]
-    af = {"m/s^2": 1.0, "g": g0, "mg": g0 * 1e-3, "ug": g0 * 1e-6}[accel_u]
+    af = _accel_factor(accel_u, g0)
     for j, c in enumerate(channels):
         f = gf if c[0] == "g" else af
         if f != 1.0:
@@ -300,6 +297,11 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
     if inferred:
         meta["inferred"] = inferred
     return _common.recording(path, NAME, t, d, channels, arrays.get("temp"), **meta)
+
+
+def _accel_factor(unit: str, g0: float) -> float:
+    """Factor from an acceleration unit of :data:`ACCEL_UNITS` to m/s^2, g-based ones with ``g0``."""
+    return 1.0 if unit == "m/s^2" else g0 * G_UNITS[unit]
 
 
 def _canon_unit(u: str) -> str:
@@ -335,7 +337,7 @@ def write(rec: Recording, path, *, columns=None, time_unit: str = "s", gyro_unit
     if gyro_unit not in GYRO_UNITS or accel_unit not in ACCEL_UNITS or time_unit not in TIME_UNITS:
         raise InputError(path, "unknown unit for the generic CSV writer")
     cmap = _parse_columns(columns)
-    af = {"m/s^2": 1.0, "g": g0, "mg": g0 * 1e-3, "ug": g0 * 1e-6}[accel_unit]
+    af = _accel_factor(accel_unit, g0)
     gf = GYRO_UNITS[gyro_unit]
     default = {c: (f"gyro_{c[1]} [{gyro_unit}]" if c[0] == "g" else f"acc_{c[1]} [{accel_unit}]") for c in CHANNELS}
     header = [str(cmap.get("t", f"time [{time_unit}]"))]

@@ -21,6 +21,7 @@ import numpy as np
 
 from analysis.errors import InputError
 from analysis.io import _common
+from analysis.si import ACCEL_UNITS, GYRO_UNITS
 from analysis.types import ACCEL_CHANNELS, CHANNELS, GYRO_CHANNELS, Recording
 
 NAME = "npz"
@@ -52,10 +53,12 @@ def read(path, *, rate_hz: float | None = None, **_) -> Recording:
 
 #: per-sensor array names with units -> (sensor, factor to SI)
 UNIT_KEYS = {
-    "gyro_dps": ("gyro", np.pi / 180.0), "gyro_deg_s": ("gyro", np.pi / 180.0), "gyro_degs": ("gyro", np.pi / 180.0),
-    "gyro_rad_s": ("gyro", 1.0), "gyro_rads": ("gyro", 1.0),
-    "accel_g": ("accel", 9.80665), "accel_mg": ("accel", 9.80665e-3), "accel_m_s2": ("accel", 1.0),
-    "acc_g": ("accel", 9.80665), "acc_m_s2": ("accel", 1.0),
+    "gyro_dps": ("gyro", GYRO_UNITS["deg/s"]), "gyro_deg_s": ("gyro", GYRO_UNITS["deg/s"]),
+    "gyro_degs": ("gyro", GYRO_UNITS["deg/s"]), "gyro_rad_s": ("gyro", GYRO_UNITS["rad/s"]),
+    "gyro_rads": ("gyro", GYRO_UNITS["rad/s"]),
+    "accel_g": ("accel", ACCEL_UNITS["g"]), "accel_mg": ("accel", ACCEL_UNITS["mg"]),
+    "accel_m_s2": ("accel", ACCEL_UNITS["m/s^2"]),
+    "acc_g": ("accel", ACCEL_UNITS["g"]), "acc_m_s2": ("accel", ACCEL_UNITS["m/s^2"]),
 }
 
 

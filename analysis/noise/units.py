@@ -21,27 +21,26 @@ For example a white rate noise density N in rad/s/sqrt(Hz) is ``N * 180/pi * 60`
 
 from __future__ import annotations
 
-import math
+from analysis.si import DEG_PER_RAD, G0, HOUR, SQRT_HOUR
 
-G0 = 9.80665  # m/s^2, standard gravity
-DEG = 180.0 / math.pi
-_SQRT_H = 60.0  # sqrt(3600 s)
+DEG = DEG_PER_RAD  # deg per rad (SI -> deg; analysis.si.DEG is the other way)
+_UG = 1e6 / G0  # ug per m/s^2
 
 # sensor -> term -> list of (unit label, factor from SI)
 HUMAN = {
     "gyro": {
         "Q": [("deg", DEG)],
-        "N": [("deg/sqrt(h)", DEG * _SQRT_H)],
-        "B": [("deg/h", DEG * 3600.0)],
-        "K": [("deg/h/sqrt(h)", DEG * 3600.0 * _SQRT_H)],
-        "R": [("deg/h^2", DEG * 3600.0**2)],
+        "N": [("deg/sqrt(h)", DEG * SQRT_HOUR)],
+        "B": [("deg/h", DEG * HOUR)],
+        "K": [("deg/h/sqrt(h)", DEG * HOUR * SQRT_HOUR)],
+        "R": [("deg/h^2", DEG * HOUR**2)],
     },
     "accel": {
         "Q": [("m/s", 1.0)],
-        "N": [("ug/sqrt(Hz)", 1e6 / G0), ("m/s/sqrt(h)", _SQRT_H)],
-        "B": [("ug", 1e6 / G0)],
-        "K": [("m/s/h/sqrt(h)", 3600.0 * _SQRT_H), ("ug/sqrt(s)", 1e6 / G0)],
-        "R": [("m/s/h^2", 3600.0**2)],
+        "N": [("ug/sqrt(Hz)", _UG), ("m/s/sqrt(h)", SQRT_HOUR)],
+        "B": [("ug", _UG)],
+        "K": [("m/s/h/sqrt(h)", HOUR * SQRT_HOUR), ("ug/sqrt(s)", _UG)],
+        "R": [("m/s/h^2", HOUR**2)],
     },
 }
 
@@ -71,7 +70,7 @@ def human_units(sensor: str, term: str) -> list[str]:
 
 def rate_to_human(sensor: str, value):
     """A rate sample in SI (rad/s, m/s^2) to deg/s or ug, e.g. for a quantization step."""
-    return float(value) * (DEG if sensor == "gyro" else 1e6 / G0)
+    return float(value) * (DEG if sensor == "gyro" else _UG)
 
 
 def rate_unit(sensor: str) -> str:
