@@ -115,6 +115,43 @@ def first_lines(data: bytes, k: int = 5) -> list[str]:
     return out
 
 
+def header_line_no(data: bytes) -> int:
+    """1-based line number of the first non-empty line of a text sample (1 if there is none)."""
+    text = data.decode("utf-8", errors="replace")
+    for i, ln in enumerate(text.splitlines(), start=1):
+        if ln.strip():
+            return i
+    return 1
+
+
+def split_header(line: str, delimiter: str = ",") -> list[str]:
+    """The fields of a header line: BOM removed, split, each stripped of surrounding spaces."""
+    return [c.strip() for c in line.lstrip("\ufeff").split(delimiter)]
+
+
+def first_text_line(path, size: int = 4096) -> str | None:
+    """The first non-empty line of a text file's first ``size`` bytes, as a header sniffer looks at it;
+    None when the file is missing, empty, binary or blank."""
+    data = head(path, size)
+    if not data or not is_text(data):
+        return None
+    lines = first_lines(data, 1)
+    return lines[0] if lines else None
+
+
+def text_header(path, what: str) -> tuple[Path, str | None, int]:
+    """Check a delimited text file and find its header, for the readers of a one-line-header CSV.
+
+    Returns ``(path, header, line_no)``: the first non-empty line (BOM removed; None when the file
+    has none) and its 1-based line number, the number of lines before the samples. Raises
+    InputError as :func:`check_file` and :func:`check_text` (``what`` names the expected kind).
+    """
+    p = check_file(path)
+    data = check_text(p, what)
+    lines = first_lines(data, 1)
+    return p, (lines[0] if lines else None), header_line_no(data)
+
+
 def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: str = "t") -> None:
     """Reject non-finite or decreasing timestamps; equal timestamps pass (the analysis reports them).
 

@@ -46,24 +46,19 @@ def sniff(path) -> bool:
         p = data_file(path)
     except InputError:
         return False
-    data = _common.head(p, 4096)
-    if not data or not _common.is_text(data):
+    line = _common.first_text_line(p)
+    if line is None:
         return False
-    lines = _common.first_lines(data, 1)
-    if not lines:
-        return False
-    h = lines[0].strip().lower().replace(" ", "")
+    h = line.strip().lower().replace(" ", "")
     return h.startswith("#timestamp") and "w_rs_s_x" in h or h.startswith("#timestamp") and h.count(",") == 6
 
 
 def read(path, *, progress=None, **_) -> Recording:
     """Read a EuRoC IMU file (see the module docstring)."""
-    p = _common.check_file(data_file(path))
-    data = _common.check_text(p, "a EuRoC data.csv file")
-    lines = _common.first_lines(data, 1)
-    if not lines or not lines[0].lstrip("\ufeff").startswith("#"):
+    p, header, header_line = _common.text_header(data_file(path), "a EuRoC data.csv file")
+    if header is None or not header.lstrip("\ufeff").startswith("#"):
         raise InputError(p, f"expected the EuRoC header {HEADER}", line=1)
-    names = [c.strip() for c in lines[0].lstrip("\ufeff").split(",")]
+    names = _common.split_header(header)
     if len(names) < 7:
         raise InputError(p, f"{len(names)} columns in the header: found {', '.join(names)}; expected {HEADER}",
                          line=1)
@@ -75,11 +70,11 @@ def read(path, *, progress=None, **_) -> Recording:
         cols.append(hit[0] if hit else default)
     names = _uniq(names)
     arrays = read_numeric(p, names, [Group("t", [names[0]], dtype="i8", flat=True), Group("data", cols)],
-                          skip_lines=_header_line(data), progress=progress)
+                          skip_lines=header_line, progress=progress)
     ns = arrays["t"]
     if len(ns) == 0:
         raise InputError(p, "header only: no samples")
-    _common.check_time(p, ns, first_line=_header_line(data) + 1, column=names[0])
+    _common.check_time(p, ns, first_line=header_line + 1, column=names[0])
     t0 = int(ns[0])
     t = (ns - t0).astype(np.float64)
     del ns
@@ -94,14 +89,6 @@ def read(path, *, progress=None, **_) -> Recording:
         except Exception:  # a broken side file must not stop the samples being read
             meta["sensor_yaml_error"] = "unreadable sensor.yaml"
     return _common.recording(p, NAME, t, arrays["data"], CHANNELS, None, **meta)
-
-
-def _header_line(data: bytes) -> int:
-    text = data.decode("utf-8", errors="replace")
-    for i, ln in enumerate(text.splitlines(), start=1):
-        if ln.strip():
-            return i
-    return 1
 
 
 def _uniq(names):

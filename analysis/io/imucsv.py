@@ -30,18 +30,15 @@ EXPECTED = ",".join(HEADER) + " (optional: temp)"
 
 def parse_header(line: str, delimiter: str = ",") -> list[str]:
     """Column names of a header line: split, strip spaces and quotes, lower-cased."""
-    return [c.strip().strip('"').strip("'").strip().lower() for c in line.lstrip("\ufeff").split(delimiter)]
+    return [c.strip('"').strip("'").strip().lower() for c in _common.split_header(line, delimiter)]
 
 
 def sniff(path) -> bool:
     """True if the file is text whose first line names ``t`` and at least one channel."""
-    data = _common.head(path, 4096)
-    if not data or not _common.is_text(data):
+    line = _common.first_text_line(path)
+    if line is None:
         return False
-    lines = _common.first_lines(data, 1)
-    if not lines:
-        return False
-    cols = parse_header(lines[0])
+    cols = parse_header(line)
     return "t" in cols and any(c in cols for c in CHANNELS)
 
 
@@ -67,13 +64,10 @@ def read(path, *, progress=None, **options) -> Recording:
         Missing, empty, binary or header-only file; unknown columns (what was found and expected);
         text in a number (line and column); time going backwards (line).
     """
-    p = _common.check_file(path)
-    data = _common.check_text(p, "an imunoise CSV file")
-    lines = _common.first_lines(data, 1)
-    if not lines:
+    p, header, header_line_no = _common.text_header(path, "an imunoise CSV file")
+    if header is None:
         raise InputError(path, "no header line (expected " + EXPECTED + ")")
-    header_line_no = _header_line_no(data)
-    names = parse_header(lines[0])
+    names = parse_header(header)
     if len(set(names)) != len(names):
         dup = sorted({c for c in names if names.count(c) > 1})
         raise InputError(path, f"duplicate columns {', '.join(dup)}", line=header_line_no)
@@ -98,15 +92,6 @@ def read(path, *, progress=None, **options) -> Recording:
     _common.check_time(path, t, first_line=header_line_no + 1)
     return _common.recording(path, NAME, t, arrays["data"], channels, arrays.get("temp"),
                              ignored_columns=ignored or None)
-
-
-def _header_line_no(data: bytes) -> int:
-    """1-based line number of the first non-empty line."""
-    text = data.decode("utf-8", errors="replace")
-    for i, ln in enumerate(text.splitlines(), start=1):
-        if ln.strip():
-            return i
-    return 1
 
 
 def _is_number(s: str) -> bool:
