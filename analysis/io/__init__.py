@@ -156,6 +156,28 @@ def detect(path) -> str:
                            "DataFlash or tlog; is the extension right?)")
 
 
+def reader_options(fmt: str) -> tuple[str, ...]:
+    """The keyword options the reader of ``fmt`` takes (``progress``, taken by all, not listed).
+
+    A reader module may list them as ``OPTIONS`` (when its ``read`` forwards ``**options``);
+    otherwise they are the keyword parameters of its reader function (``read_<format>`` or ``read``).
+    """
+    import inspect
+
+    mod = reader_module(fmt)
+    if mod is None:
+        return ()
+    f = _func(mod, "read", fmt)
+    if f is None:
+        return ()
+    listed = getattr(mod, "OPTIONS", None)
+    if listed is not None and f is getattr(mod, "read", None):
+        return tuple(listed)
+    kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    params = list(inspect.signature(f).parameters.values())[1:]  # the first is the path
+    return tuple(q.name for q in params if q.kind in kinds and q.name != "progress")
+
+
 def read(path, format: str | None = None, **options) -> Recording:
     """Read an IMU recording in any known format.
 
@@ -166,7 +188,8 @@ def read(path, format: str | None = None, **options) -> Recording:
     format : str, optional
         A name of :data:`FORMATS`; detected when None (see the module docstring).
     **options
-        Passed to the reader (e.g. the column map and units of ``generic-csv``).
+        Passed to the reader (e.g. the column map and units of ``generic-csv``); an option the
+        reader does not take (:func:`reader_options`) is an error, not silently ignored.
 
     Returns
     -------
@@ -188,6 +211,12 @@ def read(path, format: str | None = None, **options) -> Recording:
     f = _func(mod, "read", fmt)
     if f is None:
         raise InputError(path, f"the {fmt} module has no reader")
+    takes = reader_options(fmt)
+    unknown = sorted(set(options) - set(takes) - {"progress"})
+    if unknown:
+        # a misspelt unit option must not read deg/s as rad/s without a word
+        raise InputError(path, f"the {fmt} reader has no option {', '.join(unknown)}; "
+                               + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))
     rec = f(path, **options)
     rec.meta.setdefault("format", fmt)
     return rec

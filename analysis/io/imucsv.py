@@ -42,6 +42,10 @@ def sniff(path) -> bool:
     return "t" in cols and any(c in cols for c in CHANNELS)
 
 
+#: imunoise CSV has no reader options (its header says everything)
+OPTIONS = ()
+
+
 def read(path, *, progress=None, **options) -> Recording:
     """Read an imunoise CSV file.
 
@@ -51,7 +55,7 @@ def read(path, *, progress=None, **options) -> Recording:
     progress : callable, optional
         ``progress(fraction, message)`` as the file is read.
     **options
-        Ignored (accepted so that every reader has the same call).
+        None are taken (``analysis.io.read`` refuses any; ``OPTIONS``).
 
     Returns
     -------

@@ -78,6 +78,10 @@ def sniff(path) -> bool:
     return sniff_dataflash(path) or sniff_tlog(path)
 
 
+#: options of :func:`read` (forwarded to read_dataflash or read_tlog, each using its own)
+OPTIONS = ("instance", "message", "system")
+
+
 def read(path, **options) -> Recording:
     """Read a DataFlash or tlog file, whichever it is."""
     if sniff_dataflash(path):

@@ -60,3 +60,28 @@ def test_reader_options_still_reach_the_reader(tmp_path):
     for ch in ("gx", "az"):
         na, nb = ja["channels"][ch]["terms"]["N"]["value"], jb["channels"][ch]["terms"]["N"]["value"]
         assert nb == pytest.approx(na, rel=1e-9)
+
+
+@pytest.mark.parametrize("fmt,option", [("generic-csv", "gyro_units=deg/s"), ("csv", "topic=/imu0")])
+def test_unknown_reader_option_is_an_error_not_ignored(csv_file, tmp_path, fmt, option):
+    # a misspelt unit option must not leave deg/s read as rad/s without a word
+    out = tmp_path / "o.json"
+    args = ["-O", option, "--json", out, "-q"] + (["--format", fmt] if fmt != "csv" else [])
+    r = run(csv_file, *args)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr + r.stdout
+    key = option.split("=")[0]
+    assert f"no option {key}" in r.stderr, r.stderr
+    if fmt == "generic-csv":
+        assert "gyro_unit" in r.stderr  # the options it does take are listed
+    assert not out.exists()
+
+
+def test_io_read_lists_reader_options():
+    assert "gyro_unit" in io.reader_options("generic-csv")
+    assert io.reader_options("csv") == ()
+    assert set(io.reader_options("rosbag")) >= {"topic"}
+    from analysis.errors import InputError
+
+    with pytest.raises(InputError, match="no option bogus"):
+        io.read(__file__, "generic-csv", bogus=1)
