@@ -308,6 +308,9 @@ def _provenance(meta: dict) -> dict:
     return out
 
 
+_SWITCH_INTERVAL_DEFAULT = __import__("sys").getswitchinterval()
+
+
 class _WarmUp:
     """Imports the numeric modules and loads their compiled kernels in a helper thread.
 
@@ -322,12 +325,23 @@ class _WarmUp:
     raise whatever there is to raise).
     """
 
+    # While the helper runs Python, a reader returning from a GIL-free call waits for it to
+    # yield the GIL: up to the switch interval (5 ms by default) each time, and reading a
+    # Parquet file makes about a hundred such calls. A short interval while both run bounds it.
+    SWITCH_INTERVAL = 2e-4
+
     def __init__(self):
+        import sys
+
+        # restored to the interpreter's own value (not the one found: several analyses may overlap)
+        self._interval = _SWITCH_INTERVAL_DEFAULT
+        sys.setswitchinterval(min(self._interval, self.SWITCH_INTERVAL))
         self.thread = threading.Thread(target=self._run, name="imunoise-warm-up", daemon=True)
         self.thread.start()
 
-    @staticmethod
-    def _run():
+    def _run(self):
+        import sys
+
         try:
             from analysis.noise import _kernels as check_kernels
             from analysis.noise import checks  # noqa: F401
@@ -343,6 +357,8 @@ class _WarmUp:
             chi2.warm_up()
         except Exception:  # noqa: BLE001 - only a head start; the real calls report errors
             pass
+        finally:
+            sys.setswitchinterval(self._interval)
 
     def join(self):
         self.thread.join()
