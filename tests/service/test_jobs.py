@@ -129,3 +129,21 @@ def test_embedded_job_process_killed(tmp_path, long_recording):
 def _pid(a: dict) -> int:
     """The job's process id, from the analysis' worker field (host:pid)."""
     return int(a["worker"].rsplit(":", 1)[1])
+
+
+def test_broker_down_gives_503_and_leaves_nothing_queued(tmp_path):
+    """Redis unreachable when an analysis is asked for: 503 with the reason, and the analysis
+    row is marked failed with it (not left `queued` with no job behind it)."""
+    from tests.service.conftest import write_csv
+
+    path = write_csv(tmp_path / "small.csv", minutes=1.0)
+    with serving(tmp_path, "sqlite", broker_url="redis://127.0.0.1:1/0", queue=f"imunoise-dead-{RUN_ID}") as srv:
+        with srv.client() as c:
+            with open(path, "rb") as f:
+                r = c.post("/api/v1/runs/upload", files={"file": (path.name, f)}, headers=srv.auth)
+            assert r.status_code == 201, r.text
+            r = c.post("/api/v1/analyses", json={"run_id": r.json()["id"]}, headers=srv.auth)
+            assert r.status_code == 503, r.text
+            assert "could not queue" in r.json()["detail"]
+            rows = c.get("/api/v1/analyses").json()
+            assert rows and all(a["state"] == "failed" for a in rows), rows

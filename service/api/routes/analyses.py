@@ -44,10 +44,17 @@ def create_analysis(body: AnalysisCreate, session: SessionDep):
         raise HTTPException(422, f"run {body.run_id} does not exist")
     if run.state == "recording":
         raise HTTPException(409, f"run {run.id} is still recording; analyse it when it has ended")
+    rt = runtime_or_503()  # before the row exists: a refused request leaves nothing queued
     a = Analysis(run_id=run.id, state="queued", progress=0.0, options=body.options, message="queued")
     session.add(a)
     session.commit()
-    runtime_or_503().queue.submit(a.id)
+    try:
+        rt.queue.submit(a.id)
+    except Exception as e:  # the broker went away (Redis down): say so, and leave no row queued forever
+        why = f"could not queue the analysis: {' '.join(str(e).split())[:200] or type(e).__name__}"
+        a.state, a.error, a.message = "failed", why, "failed"
+        session.commit()
+        raise HTTPException(503, why) from None
     return Created(id=a.id)
 
 
