@@ -85,15 +85,9 @@ def export_formats() -> list[str]:
 
 
 def describe(path, format: str | None) -> dict[str, Any]:
-    """Read a recording (validating it) and return its metadata; raises InputError for a bad file."""
+    """Validate a recording and return its metadata without holding a large file's samples in
+    memory (``analysis.io.describe``); raises InputError for a bad file."""
     io = load("io")
-    rec = io.read(path, format)
-    meta = {"samples": int(len(rec.t)), "channels": list(rec.channels)}
-    try:
-        meta["rate_hz"] = float(rec.rate_hz)
-        meta["duration_s"] = float(rec.duration_s)
-    except Exception:  # a recording of one sample has no rate; the analysis will say so
-        meta["rate_hz"] = meta["duration_s"] = None
-    fmt = getattr(rec, "meta", {}).get("format") if isinstance(getattr(rec, "meta", None), dict) else None
-    meta["format"] = format or fmt
+    meta = dict(io.describe(path, format))
+    meta["format"] = format or meta.get("format")
     return meta

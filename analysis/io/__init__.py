@@ -26,7 +26,7 @@ from pathlib import Path
 from analysis.errors import InputError
 from analysis.types import Recording
 
-__all__ = ["FORMATS", "read", "write", "detect", "available", "reader_module", "WRITABLE"]
+__all__ = ["FORMATS", "read", "write", "detect", "describe", "available", "reader_module", "reader_options", "WRITABLE"]
 
 #: format name -> module path (the module may not exist yet)
 FORMATS: dict[str, str] = {
@@ -175,7 +175,17 @@ def reader_options(fmt: str) -> tuple[str, ...]:
         return tuple(listed)
     kinds = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     params = list(inspect.signature(f).parameters.values())[1:]  # the first is the path
-    return tuple(q.name for q in params if q.kind in kinds and q.name != "progress")
+    return tuple(q.name for q in params if q.kind in kinds and q.name != "progress" and not q.name.startswith("_"))
+
+
+def check_options(path, fmt: str, options: dict) -> None:
+    """Raise InputError for an option the reader of ``fmt`` does not take (a misspelt unit
+    option must not leave deg/s read as rad/s without a word)."""
+    takes = reader_options(fmt)
+    unknown = sorted(set(options) - set(takes) - {"progress"})
+    if unknown:
+        raise InputError(path, f"the {fmt} reader has no option {', '.join(unknown)}; "
+                               + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))
 
 
 def read(path, format: str | None = None, **options) -> Recording:
@@ -211,12 +221,7 @@ def read(path, format: str | None = None, **options) -> Recording:
     f = _func(mod, "read", fmt)
     if f is None:
         raise InputError(path, f"the {fmt} module has no reader")
-    takes = reader_options(fmt)
-    unknown = sorted(set(options) - set(takes) - {"progress"})
-    if unknown:
-        # a misspelt unit option must not read deg/s as rad/s without a word
-        raise InputError(path, f"the {fmt} reader has no option {', '.join(unknown)}; "
-                               + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))
+    check_options(path, fmt, options)
     rec = f(path, **options)
     rec.meta.setdefault("format", fmt)
     return rec
@@ -246,3 +251,11 @@ def write(recording: Recording, path, format: str | None = None, **options) -> P
         raise InputError(path, f"no writer for format {fmt!r}; writable: {', '.join(WRITABLE)}")
     out = f(recording, p, **options)
     return Path(out) if out is not None else p
+
+
+def describe(path, format: str | None = None, **options) -> dict:
+    """What a recording holds (format, samples, channels, rate, duration), validated, without
+    keeping a large file's samples in memory (see :mod:`analysis.io._describe`)."""
+    from analysis.io._describe import describe as _describe
+
+    return _describe(path, format, **options)

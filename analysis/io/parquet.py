@@ -34,7 +34,7 @@ def sniff(path) -> bool:
     return _common.head(path, 4) == MAGIC
 
 
-def read(path, **_) -> Recording:
+def read(path, *, _row_groups=None, **_) -> Recording:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -58,7 +58,8 @@ def read(path, **_) -> Recording:
                                f"{', '.join(CHANNELS)} (optional: temp)")
     tempcol = next((low[c] for c in TEMP if c in low), None)
     _canon = {low[c]: c for c in channels}
-    n = pf.metadata.num_rows
+    groups = range(pf.metadata.num_row_groups) if _row_groups is None else list(_row_groups)
+    n = sum(pf.metadata.row_group(g).num_rows for g in groups)  # _row_groups: a part (io.describe)
     if n == 0:
         raise InputError(path, "no samples (0 rows)")
 
@@ -81,7 +82,7 @@ def read(path, **_) -> Recording:
     data = _memory.empty((len(channels), n + 1))[:, 1:].T  # (n, c), contiguous columns with a spare slot
     temp = np.empty(n) if tempcol is not None else None
     pos = 0
-    for g in range(pf.metadata.num_row_groups):
+    for g in groups:
         try:
             tab = pf.read_row_group(g, columns=want, use_threads=True)
         except (pa.ArrowException, OSError) as e:

@@ -74,7 +74,8 @@ def _basic_check(path, name: str) -> dict:
              responses={400: {"model": Error}, 413: {"model": Error}, 415: {"model": Error}, 422: {"model": Error},
                         507: {"model": Error}})
 async def upload_run(request: Request, session: SessionDep):
-    """Upload a recorded file (streamed to disk; any format the readers know), validated by reading it."""
+    """Upload a recorded file (streamed to disk; any format the readers know), validated by reading it
+    (a file over 256 MiB from its parts, without holding its samples: analysis.io.describe)."""
     up = await uploads.receive(request, settings.tmp_dir, settings.max_upload_bytes)
     try:
         if up.path is None:

@@ -1,0 +1,91 @@
+"""analysis.io.describe: a large file validated and summarised from its parts, the same answers
+(and the same errors, at the same lines) as reading it whole."""
+
+import numpy as np
+import pytest
+
+from analysis import io
+from analysis.errors import InputError
+from analysis.simulate import static_recording
+
+
+@pytest.fixture(scope="module")
+def rec():
+    return static_recording(1200, 100.0, seed=11)  # 120 000 rows
+
+
+def both(path, fmt=None, **opts):
+    whole = io.describe(path, fmt, **opts)
+    parts = io.describe(path, fmt, full_read_bytes=0, **opts)
+    return whole, parts
+
+
+def test_parquet_from_footer_and_row_groups(tmp_path, rec):
+    p = tmp_path / "r.parquet"
+    from analysis.io import parquet
+
+    parquet.write(rec, p, row_group_size=30_000)
+    whole, parts = both(p)
+    assert whole["validated"] == "all" and parts["validated"].startswith("footer")
+    assert parts["samples"] == whole["samples"] == len(rec.t)
+    assert parts["channels"] == whole["channels"] == list(rec.channels)
+    assert parts["rate_hz"] == pytest.approx(whole["rate_hz"], rel=1e-9)
+    assert parts["duration_s"] == pytest.approx(whole["duration_s"], rel=1e-6)
+
+
+@pytest.mark.parametrize("trailing", ["", "\n", "\n\n"])
+def test_csv_from_head_and_tail(tmp_path, rec, trailing, monkeypatch):
+    from analysis.io import _describe
+
+    monkeypatch.setattr(_describe, "PART_BYTES", 64 << 10)  # head and tail much smaller than the file
+    p = tmp_path / "r.csv"
+    io.write(rec, p)
+    p.write_text(p.read_text().rstrip("\n") + "\n" + trailing.lstrip("\n") if trailing else p.read_text())
+    whole, parts = both(p)
+    assert parts["validated"] == "head and tail"
+    assert parts["samples"] == whole["samples"] == len(rec.t)
+    assert parts["rate_hz"] == pytest.approx(whole["rate_hz"], rel=1e-9)
+    assert parts["duration_s"] == pytest.approx(whole["duration_s"], rel=1e-6)
+
+
+@pytest.mark.parametrize("where", ["start", "end"])
+def test_csv_bad_line_named_as_reading_whole_would(tmp_path, rec, where, monkeypatch):
+    from analysis.io import _describe
+
+    monkeypatch.setattr(_describe, "PART_BYTES", 64 << 10)
+    p = tmp_path / "bad.csv"
+    io.write(rec, p)
+    lines = p.read_text().splitlines()
+    k = 5 if where == "start" else len(lines) - 3
+    cells = lines[k].split(",")
+    cells[2] = "oops"
+    lines[k] = ",".join(cells)
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError) as whole:
+        io.read(p)
+    with pytest.raises(InputError) as parts:
+        io.describe(p, full_read_bytes=0)
+    assert whole.value.line == k + 1
+    assert str(parts.value) == str(whole.value)
+
+
+def test_generic_csv_options_reach_both_parts(tmp_path, rec, monkeypatch):
+    from analysis.io import _describe
+
+    monkeypatch.setattr(_describe, "PART_BYTES", 64 << 10)
+    p = tmp_path / "g.csv"
+    io.write(rec, p, format="generic-csv", columns="t=time,gx=wx,gy=wy,gz=wz,ax=fx,ay=fy,az=fz",
+             gyro_unit="deg/s", accel_unit="g")
+    opts = dict(columns="t=time,gx=wx,gy=wy,gz=wz,ax=fx,ay=fy,az=fz", gyro_unit="deg/s", accel_unit="g")
+    whole, parts = both(p, "generic-csv", **opts)
+    assert parts["samples"] == whole["samples"] == len(rec.t)
+    with pytest.raises(InputError, match="no option gyro_units"):
+        io.describe(p, "generic-csv", full_read_bytes=0, gyro_units="deg/s")
+
+
+def test_small_or_other_formats_are_read_whole(tmp_path, rec):
+    p = tmp_path / "r.npy"
+    io.write(rec, p)
+    d = io.describe(p, full_read_bytes=0)
+    assert d["validated"] == "all" and d["samples"] == len(rec.t)
+    assert np.isfinite(d["rate_hz"])
