@@ -101,15 +101,49 @@ def _sum_blocks(y, a, b, sh, acc):
 @njit(cache=True, nogil=True)
 def _integrate_blocks(y, a, b, sh, hl, dt, x):
     """x[r + 1] = dt * (hi + (lo + running sum in the block)) for rows [a, b); ``hl = [hi, lo]``
-    is the double-double phase sum before row a, advanced in place."""
+    is the double-double phase sum before row a, advanced in place.
+
+    A full block is first copied (minus ``sh``) into a local buffer, so the stores may overwrite
+    ``y`` itself (in place, x[r + 1] is y[r]'s slot) without the compiler reloading y after each
+    store; its running sum is then four independent chains over quarters of 16 samples, each
+    started at the sum of the quarters before it (a single chain waits one addition latency per
+    sample: 1.7 against ~0.7 ns per sample here). Every partial sum is still an ordinary float
+    sum of at most 64 terms inside the error-free block accumulation.
+    """
     hi = hl[0]
     lo = hl[1]
+    buf = np.empty(_BLOCK)
     for k in range(a, b, _BLOCK):
         e_ = min(k + _BLOCK, b)
-        q = 0.0
-        for r in range(k, e_):
-            q += y[r] - sh
-            x[r + 1] = dt * (hi + (lo + q))
+        if e_ - k == _BLOCK:
+            for j in range(_BLOCK):
+                buf[j] = y[k + j] - sh
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            for j in range(16):
+                s0 += buf[j]
+                s1 += buf[16 + j]
+                s2 += buf[32 + j]
+            q0 = 0.0
+            q1 = s0
+            q2 = s0 + s1
+            q3 = q2 + s2
+            for j in range(16):
+                q0 += buf[j]
+                q1 += buf[16 + j]
+                q2 += buf[32 + j]
+                q3 += buf[48 + j]
+                x[k + j + 1] = dt * (hi + (lo + q0))
+                x[k + 17 + j] = dt * (hi + (lo + q1))
+                x[k + 33 + j] = dt * (hi + (lo + q2))
+                x[k + 49 + j] = dt * (hi + (lo + q3))
+            q = q3
+        else:
+            q = 0.0
+            for r in range(k, e_):
+                q += y[r] - sh
+                x[r + 1] = dt * (hi + (lo + q))
         s, e = _two_sum(hi, q)
         hi, lo = _two_sum(s, lo + e)
     hl[0] = hi

@@ -82,9 +82,14 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     data = _memory.empty((len(channels), n + 1))[:, 1:].T  # (n, c), contiguous columns with a spare slot
     temp = np.empty(n) if tempcol is not None else None
     pos = 0
+    # Arrow's decoding threads pay off for compressed pages; plain uncompressed ones (what
+    # write() makes) are a copy, and the threads would only compete with the analysis starting
+    # up beside the read (analysis.pipeline._WarmUp): measured 0.11 s of 1.5 s for the 12 h file
+    col0 = pf.metadata.row_group(groups[0] if len(groups) else 0).column(0)
+    threads = col0.compression not in ("UNCOMPRESSED", "NONE")
     for g in groups:
         try:
-            tab = pf.read_row_group(g, columns=want, use_threads=True)
+            tab = pf.read_row_group(g, columns=want, use_threads=threads)
         except (pa.ArrowException, OSError) as e:
             raise InputError(path, f"unreadable row group {g}: {' '.join(str(e).split())[:150]}") from None
         k = tab.num_rows
