@@ -1,30 +1,12 @@
 """``imunoise analyze --json/--html``: an output file appears whole or not at all, nothing left beside it."""
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-from analysis import io
-from analysis.simulate import static_recording
+from tests.cli.conftest import run_analyze
 
-BIN = Path(sys.executable).with_name("imunoise")
-
-
-def run(*args):
-    env = dict(os.environ)
-    env.pop("IMUNOISE_DEBUG", None)
-    return subprocess.run([str(BIN), "analyze", *map(str, args)], capture_output=True, text=True, env=env,
-                          timeout=300)
-
-
-@pytest.fixture(scope="module")
-def csv_file(tmp_path_factory):
-    p = tmp_path_factory.mktemp("out") / "static.csv"
-    io.write(static_recording(600, 100.0, seed=5), p)
-    return p
+run = run_analyze
 
 
 @pytest.mark.parametrize("flag", ["--json", "--html"])
