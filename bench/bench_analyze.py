@@ -11,8 +11,11 @@ as Parquet. Timed, each in a fresh process, wall clock, imports included:
 * ``baseline``: ``pandas.read_csv(csv)`` then ``allantools.oadev(column, rate, "freq", taus)``
   for each of the 6 channels, on the taus ``imunoise analyze`` uses (octave);
 * ``ours parquet`` / ``ours csv``: ``imunoise analyze FILE --json OUT -q`` (reading, checks,
-  Allan deviation of all channels in one 2-D call, fits with intervals, slope reading, JSON).
+  Allan deviation of all channels in one 2-D call, fits with intervals, slope reading, JSON);
+  the Parquet file as ``analysis.io.write`` writes it (float columns plain, uncompressed), and
+  for comparison the same samples as pyarrow writes by default (Snappy, dictionaries).
 
+Each is run ``--runs`` times (default 3), alternating, and the medians compared.
 Goals: baseline / ours-parquet >= 10 and baseline / ours-csv >= 1. The exit status is 1 when a
 goal is missed. A stage breakdown of ours (from the progress callback, in this process) follows.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -55,14 +59,14 @@ def _timed(cmd, **kw) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - t, r
 
 
-def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tuple[Path, Path]:
+def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tuple[Path, Path, Path]:
     from analysis import io
     from analysis.simulate import static_recording
 
     stem = f"static-{hours:g}h-{rate:g}hz-{seed}"
-    pq, csv = directory / f"{stem}.parquet", directory / f"{stem}.csv"
-    if pq.exists() and csv.exists():
-        return pq, csv
+    pq, csv, snappy = directory / f"{stem}.parquet", directory / f"{stem}.csv", directory / f"{stem}-snappy.parquet"
+    if pq.exists() and csv.exists() and snappy.exists():
+        return pq, csv, snappy
     t = time.perf_counter()
     rec = static_recording(hours * 3600.0, rate, seed=seed)
     print(f"generated {len(rec)} x {len(rec.channels)} samples in {time.perf_counter() - t:.1f} s", flush=True)
@@ -72,7 +76,9 @@ def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tup
     t = time.perf_counter()
     io.write(rec, csv)
     print(f"wrote {csv.name} ({csv.stat().st_size / 1e6:.0f} MB) in {time.perf_counter() - t:.1f} s", flush=True)
-    return pq, csv
+    io.write(rec, snappy, compression="snappy")  # as pyarrow writes by default: Snappy, dictionaries
+    print(f"wrote {snappy.name} ({snappy.stat().st_size / 1e6:.0f} MB)", flush=True)
+    return pq, csv, snappy
 
 
 def stages(path: Path) -> list[tuple[str, float]]:
@@ -93,6 +99,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench analyze", description=__doc__.splitlines()[0])
     ap.add_argument("--hours", type=float, default=12.0)
     ap.add_argument("--rate", type=float, default=200.0)
+    ap.add_argument("--runs", type=int, default=3, help="fresh-process runs of each pipeline (medians reported)")
     ap.add_argument("--dir", type=Path, default=None, help="where to keep the generated files (default: a temp dir)")
     args = ap.parse_args(argv)
     tmp = None
@@ -103,34 +110,53 @@ def main(argv=None) -> int:
         directory = args.dir
         directory.mkdir(parents=True, exist_ok=True)
     try:
-        pq, csv = make_files(directory, args.hours, args.rate)
+        pq, csv, snappy = make_files(directory, args.hours, args.rate)
         out = directory / "out.json"
         exe = _imunoise()
-        t_pq, r = _timed([exe, "analyze", str(pq), "--json", str(out), "-q"])
-        if r.returncode:
-            print(r.stderr, file=sys.stderr)
-            return 1
-        doc = json.loads(out.read_text())
-        taus = doc["channels"]["gx"]["tau"]
-        t_csv, r = _timed([exe, "analyze", str(csv), "--json", str(out), "-q"])
-        if r.returncode:
-            print(r.stderr, file=sys.stderr)
-            return 1
-        t_base, r = _timed([sys.executable, "-c", BASELINE, str(csv), str(args.rate), json.dumps(taus)])
-        if r.returncode:
-            print(r.stderr, file=sys.stderr)
-            return 1
-        base = json.loads(r.stdout.strip().splitlines()[-1])
+        t_pq, t_csv, t_sn, t_base, base = [], [], [], [], None
+        for k in range(args.runs):  # alternating, so a slow spell of the machine hits all three
+            dt, r = _timed([exe, "analyze", str(pq), "--json", str(out), "-q"])
+            if r.returncode:
+                print(r.stderr, file=sys.stderr)
+                return 1
+            t_pq.append(dt)
+            doc = json.loads(out.read_text())
+            taus = doc["channels"]["gx"]["tau"]
+            dt, r = _timed([exe, "analyze", str(csv), "--json", str(out), "-q"])
+            if r.returncode:
+                print(r.stderr, file=sys.stderr)
+                return 1
+            t_csv.append(dt)
+            dt, r = _timed([exe, "analyze", str(snappy), "--json", str(out), "-q"])
+            if r.returncode:
+                print(r.stderr, file=sys.stderr)
+                return 1
+            t_sn.append(dt)
+            dt, r = _timed([sys.executable, "-c", BASELINE, str(csv), str(args.rate), json.dumps(taus)])
+            if r.returncode:
+                print(r.stderr, file=sys.stderr)
+                return 1
+            t_base.append(dt)
+            b = json.loads(r.stdout.strip().splitlines()[-1])
+            if base is None or dt == min(t_base):
+                base = b
+            print(f"run {k + 1}/{args.runs}: Parquet {t_pq[-1]:.2f} s, CSV {t_csv[-1]:.2f} s, baseline {t_base[-1]:.2f} s",
+                  flush=True)
+        all_runs = {"parquet": t_pq, "snappy": t_sn, "csv": t_csv, "baseline": t_base}
+        t_pq, t_sn, t_csv, t_base = (statistics.median(v) for v in (t_pq, t_sn, t_csv, t_base))
         # same numbers: allantools' second tau against ours
+        doc = json.loads(out.read_text())
         ours_dev = doc["channels"]["gx"]["adev"][1]
         agree = abs(base["check"]["gx"][1] / ours_dev - 1)
         n = doc["samples"]
         print(f"\nrecording: {n} rows x 6 channels ({args.hours:g} h at {args.rate:g} Hz), {len(taus)} octave taus")
+        print(f"medians of {args.runs} alternating runs (all: {json.dumps({k: [round(x, 2) for x in v] for k, v in all_runs.items()})})")
         print(f"{'pipeline':34s} {'wall s':>8s} {'vs baseline':>12s}")
-        print(f"{'baseline: pandas.read_csv':34s} {base['read']:8.2f}")
+        print(f"{'baseline: pandas.read_csv':34s} {base['read']:8.2f}   (fastest baseline run)")
         print(f"{'baseline: allantools.oadev x 6':34s} {base['oadev']:8.2f}")
         print(f"{'baseline total (fresh process)':34s} {t_base:8.2f} {1.0:12.2f}")
         print(f"{'imunoise analyze  Parquet':34s} {t_pq:8.2f} {t_base / t_pq:11.1f}x")
+        print(f"{'imunoise analyze  Parquet, Snappy':34s} {t_sn:8.2f} {t_base / t_sn:11.1f}x")
         print(f"{'imunoise analyze  CSV':34s} {t_csv:8.2f} {t_base / t_csv:11.1f}x")
         print(f"oadev at tau = {taus[1]:g} s, gx: allantools / ours - 1 = {agree:.1e}")
         print("\nstages of ours from Parquet (this process, warm):")
