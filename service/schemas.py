@@ -249,13 +249,21 @@ class TermChange(BaseModel):
     change: float | None = Field(description="value / baseline - 1.")
     threshold: float
     overlap: bool | None = Field(description="The two 95 % intervals overlap.")
-    status: Literal["pass", "fail", "n/a"]
+    status: Literal["pass", "fail", "missing", "n/a"] = Field(
+        description="pass/fail: |change| within/beyond the threshold; missing: the baseline has a value and the new "
+                    "analysis none (a failure); n/a: the baseline has no value to compare with.")
+    reason: str | None = Field(None, description="Why a term is missing or n/a.")
 
 
 class Comparison(BaseModel):
     analysis_id: int
     baseline_analysis_id: int
     device_id: int | None
-    passed: bool = Field(description="No term failed.")
-    failed: list[str] = Field(description="'channel.term' of each failed term.")
+    passed: bool | None = Field(
+        description="True: at least one term compared and none failed or is missing; False: a term failed or is "
+                    "missing; null: inconclusive, nothing could be compared (see reason).")
+    reason: str = Field(description="The verdict in one line (which terms failed, or why it is inconclusive).")
+    compared: int = Field(description="How many terms had a value on both sides and were compared.")
+    failed: list[str] = Field(description="'channel.term' of each term that failed or is missing.")
+    missing: list[str] = Field(description="'channel.term' of each term the baseline has and the new analysis lacks.")
     channels: dict[str, dict[str, TermChange]]

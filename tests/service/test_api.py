@@ -359,8 +359,9 @@ def test_baseline_comparison(srv, c, analysis, tmp_path):
     same = c.get(f"/api/v1/analyses/{ids[1]}/comparison").json()
     assert same["channels"]["gx"]["N"]["status"] == "pass" and same["channels"]["gx"]["N"]["threshold"] == 0.2
     assert not any(f.endswith(".N") for f in same["failed"])
+    assert same["compared"] >= 6 and same["passed"] in (True, False) and same["reason"]  # N of six channels at least
     worse = c.get(f"/api/v1/analyses/{ids[2]}/comparison").json()
-    assert not worse["passed"]
+    assert worse["passed"] is False and "gx.N" in worse["reason"]
     for ch in ("gx", "gy", "gz"):
         t = worse["channels"][ch]["N"]
         assert t["status"] == "fail" and t["change"] == pytest.approx(1.0, abs=0.15), t

@@ -82,6 +82,43 @@ def test_baseline_verdicts():
     assert thresholds_of({"default": 0.3, "N": 0.1}) == {"Q": 0.3, "N": 0.1, "B": 0.3, "K": 0.3, "R": 0.3}
 
 
+def test_baseline_verdict_is_inconclusive_when_nothing_was_compared():
+    """No term with a value on both sides: the verdict is None with a reason, never a pass."""
+    empty = {"channels": {"gx": {"terms": {}}}}
+    for new, base in ((empty, empty), ({"channels": {}}, {"channels": {}}), ({}, {}),
+                      (_res(N=1.0), _res(N=None, B=None)),  # the baseline has no value to compare with
+                      (_res(N=1.0), {"channels": {"gy": {"terms": {}}}})):
+        v = compare(new, base, None)
+        assert v["passed"] is None and v["compared"] == 0 and v["failed"] == [], (new, base, v)
+        assert v["reason"].startswith("inconclusive"), v["reason"]
+    ok = compare(_res(N=1.0), _res(N=1.0), None)
+    assert ok["passed"] is True and ok["compared"] == 1 and "1 term" in ok["reason"]
+    from service.schemas import Comparison  # what the route answers with: null is a valid verdict
+
+    assert Comparison(analysis_id=2, baseline_analysis_id=1, device_id=None, **compare(empty, empty, None)).passed is None
+
+
+def test_baseline_term_missing_from_the_new_analysis_fails():
+    """A term the baseline has and the new analysis lacks (its fit failed, the channel was not
+    analysed) is 'missing', a failure: what the baseline pinned down is no longer checked."""
+    base = _res(N=1.0, B=1.0)
+    failed_fit = {"channels": {"gx": {"terms": {
+        "N": {"value": 1.0, "lo": 0.9, "hi": 1.1},
+        "B": {"value": None, "lo": None, "hi": None, "status": "not_fitted", "reason": "no fit: too few taus"}}}}}
+    v = compare(failed_fit, base, None)
+    assert v["passed"] is False and v["failed"] == ["gx.B"] and v["missing"] == ["gx.B"], v
+    b = v["channels"]["gx"]["B"]
+    assert b["status"] == "missing" and b["change"] is None and "not_fitted" in b["reason"]
+    assert v["channels"]["gx"]["N"]["status"] == "pass" and "gx.B" in v["reason"]
+    for new in ({"channels": {"gx": {"terms": {}}}}, {"channels": {}}, {}):  # terms, or the channel, gone
+        v = compare(new, base, None)
+        assert v["passed"] is False and sorted(v["missing"]) == ["gx.B", "gx.N"], (new, v)
+        assert v["channels"]["gx"]["N"]["status"] == "missing"
+    # a term only the new analysis has is n/a (nothing to compare with), not a failure
+    v = compare(_res(N=1.0, K=3.0), _res(N=1.0, K=None), None)
+    assert v["passed"] is True and v["channels"]["gx"]["K"]["status"] == "n/a"
+
+
 @pytest.mark.parametrize("schema, base", [
     ("AnalysisCreate", {"run_id": 1}),
     ("RunStart", {"device_id": 1, "analyse": True}),
