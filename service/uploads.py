@@ -50,10 +50,12 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
     except OSError as e:
         raise HTTPException(507, f"cannot store the upload: {e.strerror or e}") from None
     up = Upload()
-    state: dict = {"headers": {}, "hname": b"", "hvalue": b"", "name": None, "fh": None, "buf": None, "error": None}
+    state: dict = {"headers": {}, "hname": b"", "hvalue": b"", "name": None, "fh": None, "buf": None, "error": None,
+                   "parts": 0, "file_done": False, "ended": False}
 
     def on_part_begin():
         state.update(headers={}, hname=b"", hvalue=b"", name=None, fh=None, buf=None)
+        state["parts"] += 1
 
     def on_header_field(data, start, end):
         state["hname"] += data[start:end]
@@ -97,13 +99,14 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
         if state["fh"] is not None:
             state["fh"].close()
             state["fh"] = None
+            state["file_done"] = True  # the file part ended at its boundary: nothing was cut off
         elif state["buf"] is not None and state["name"]:
             up.fields[state["name"]] = state["buf"].decode("utf-8", "replace")
 
     parser = MultipartParser(params[b"boundary"], callbacks={
         "on_part_begin": on_part_begin, "on_header_field": on_header_field, "on_header_value": on_header_value,
         "on_header_end": on_header_end, "on_headers_finished": on_headers_finished,
-        "on_part_data": on_part_data, "on_part_end": on_part_end,
+        "on_part_data": on_part_data, "on_part_end": on_part_end, "on_end": lambda: state.update(ended=True),
     })
     try:
         async for chunk in request.stream():
@@ -114,6 +117,12 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
         parser.finalize()
         if state["error"] is not None:
             raise state["error"]
+        # python-multipart's finalize() does not check that the body reached its closing boundary:
+        # a connection cut mid-file would otherwise be stored as a good, shorter recording
+        if up.path is not None and not state["file_done"]:
+            raise HTTPException(400, "incomplete upload: the body ended inside the file part")
+        if state["parts"] and not state["ended"]:
+            raise HTTPException(400, "incomplete upload: the body ended before the closing multipart boundary")
     except HTTPException:
         discard(up)
         raise

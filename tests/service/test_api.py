@@ -152,6 +152,30 @@ def test_upload_request_errors(srv, c, csv_small):
     assert r.status_code == 422
 
 
+def test_upload_cut_short_is_400(srv, c, csv_small):
+    """A body that ends before its closing boundary (a connection cut mid-upload) is refused and its
+    partial file removed, never stored as a good, shorter recording."""
+    runs, tmp = (len(list((srv.data_dir / d).iterdir())) for d in ("runs", "tmp"))
+    head = b'--B\r\nContent-Disposition: form-data; name="file"; filename="cut.csv"\r\n\r\n'
+    data = csv_small.read_bytes()[:200_000]
+    data = data[:data.rindex(b"\n") + 1]  # whole lines: as a file it would read as a good recording
+    hdr = {**srv.auth, "Content-Type": "multipart/form-data; boundary=B"}
+    for body, want in [
+        (head + data, "incomplete upload: the body ended inside the file part"),
+        (head + data + b"\r\n--B", "incomplete upload: the body ended inside the file part"),  # half the delimiter
+        (head + data + b"\r\n--B\r\nContent-Disposition: form-data; name=\"format\"\r\n\r\ncs",
+         "incomplete upload: the body ended before the closing multipart boundary"),
+    ]:
+        r = c.post("/api/v1/runs/upload", content=body, headers=hdr)
+        assert r.status_code == 400, (r.status_code, r.text[:300])
+        assert r.json()["detail"] == want
+    assert len(list((srv.data_dir / "runs").iterdir())) == runs  # no run stored
+    assert len(list((srv.data_dir / "tmp").iterdir())) == tmp  # the partial file removed
+    r = c.post("/api/v1/runs/upload", content=head + data + b"\r\n--B--\r\n", headers=hdr)  # the same, complete
+    assert r.status_code == 201, r.text
+    assert c.delete(f"/api/v1/runs/{r.json()['id']}", headers=srv.auth).status_code == 204
+
+
 def test_upload_too_large_is_413(srv, c):
     before = len(list((srv.data_dir / "tmp").iterdir()))
     big = b"t,gx,gy,gz,ax,ay,az\n" + b"0,0,0,0,0,0,9.8\n" * (LIMIT // 16 + 10)
