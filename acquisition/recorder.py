@@ -46,6 +46,15 @@ def software_versions() -> dict:
     return out
 
 
+def _prev_rate(man: dict) -> float | None:
+    """The rate the previous segment of a continued run last reported (manifest ``rate_hz``)."""
+    try:
+        r = float(man.get("rate_hz") or 0)
+    except (TypeError, ValueError):
+        return None
+    return r if math.isfinite(r) and r > 0 else None
+
+
 class Recorder:
     """Record one serial IMU into a run directory.
 
@@ -129,7 +138,7 @@ class Recorder:
                             device_time_wrap=self._parser.device_time_wrap,
                             counter_bits=self._parser.counter_bits,
                             gap_threshold_s=self.device.gap_threshold_s,
-                            last_t=self.store.last_t)
+                            last_t=self.store.last_t, restart_rate_hz=_prev_rate(man))
         self._t_started = self._mono0
         self._state = "connecting"
         self.store.write_manifest(state=self._state, counters=self.counters())

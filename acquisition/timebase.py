@@ -23,7 +23,9 @@ Missing samples, in order of preference: a packet counter (wrap-around aware), t
 step (``round(dt * rate) - 1``), and for the host clock a lateness above ``gap_threshold_s``
 (default 0.25 s, or 5 sample intervals if longer): a gap shorter than that cannot be told
 from receive jitter without a counter. A reconnect records the gap between the last sample
-before and the first after.
+before and the first after; so does the first connection of a continued run (a restart, or a
+start after ``kill -9``: ``last_t`` is finite), as a ``"restart"`` gap counted at the previous
+segment's rate (``restart_rate_hz``), else the configured or estimated rate.
 """
 
 from __future__ import annotations
@@ -52,7 +54,11 @@ class Timebase:
     gap_threshold_s : float
         Host-clock lateness above which samples are declared missing.
     last_t : float
-        Time of the last sample already stored (a continued run), so ``t`` stays increasing.
+        Time of the last sample already stored (a continued run), so ``t`` stays increasing;
+        when finite, the time from it to the first new sample is recorded as a ``"restart"`` gap.
+    restart_rate_hz : float, optional
+        The rate of the previous segment of a continued run, to count the samples missing in
+        that gap (default: the nominal rate, else the rate estimated on this segment).
     """
 
     WINDOWS = 64
@@ -60,7 +66,8 @@ class Timebase:
 
     def __init__(self, *, nominal_rate_hz=None, device_time_wrap=None, counter_bits=None,
                  gap_threshold_s: float = 0.25, max_device_jump_s: float = 60.0,
-                 last_t: float = -math.inf, lookahead_s: float = 0.2) -> None:
+                 last_t: float = -math.inf, lookahead_s: float = 0.2,
+                 restart_rate_hz: float | None = None) -> None:
         self.nominal = float(nominal_rate_hz) if nominal_rate_hz else None
         self.rate = self.nominal
         self.wrap = device_time_wrap
@@ -74,6 +81,10 @@ class Timebase:
         self.samples_missing = 0
         self.gaps: list[dict] = []  # new gap events, popped by the caller
         self._reconnected = False
+        #: the first sample of this segment ends a gap that began at the stored ``last_t``
+        self._restart = math.isfinite(self.last_t)
+        self._restart_rate = float(restart_rate_hz) if restart_rate_hz and restart_rate_hz > 0 else None
+        self._restart_wait = None  # (t0, t1, index in gaps): waiting for a rate to count it
         self.new_connection(first=True)
 
     # ---------------------------------------------------------------------------------------
@@ -125,6 +136,8 @@ class Timebase:
 
     def pop_gaps(self) -> list[dict]:
         g, self.gaps = self.gaps, []
+        if self._restart_wait is not None:  # the gaps before it are gone: it goes first
+            self._restart_wait = self._restart_wait[:2] + (0,)
         return g
 
     @property
@@ -203,10 +216,32 @@ class Timebase:
                           "reason": reason})
 
     def _reconnect_gap(self, t_first: float) -> None:
-        if self._reconnected and math.isfinite(self.last_t) and self.rate:
+        """The first sample of a connection is at ``t_first``: the gap since the last sample
+        before (a reconnect, or a restart of the recorder on a continued run)."""
+        restart, self._restart = self._restart, False
+        reconnected, self._reconnected = self._reconnected, False
+        if not math.isfinite(self.last_t) or not (restart or reconnected):
+            return
+        if restart:
+            rate = self._restart_rate or self.nominal or self.rate
+            if not rate:  # a device clock without a configured rate: counted once estimated
+                self._restart_wait = (self.last_t, float(t_first), len(self.gaps))
+                return
+            self._record_gap(self.last_t, t_first, int(round((t_first - self.last_t) * rate)) - 1, "restart")
+        elif self.rate:
             missing = int(round((t_first - self.last_t) * self.rate)) - 1
             self._record_gap(self.last_t, t_first, missing, "reconnect")
-        self._reconnected = False
+
+    def _restart_gap_late(self) -> None:
+        """Count a restart gap left waiting for the rate, now that it is estimated."""
+        if self._restart_wait is None or not self.rate:
+            return
+        t0, t1, at = self._restart_wait
+        self._restart_wait = None
+        n = len(self.gaps)
+        self._record_gap(t0, t1, int(round((t1 - t0) * self.rate)) - 1, "restart")
+        if len(self.gaps) > n and at < n:  # keep the gaps in time order
+            self.gaps.insert(at, self.gaps.pop())
 
     # -- device clock ---------------------------------------------------------------------------
     def _unwrap(self, vals: np.ndarray) -> np.ndarray:
@@ -287,6 +322,7 @@ class Timebase:
         span = self._prev_dev - self._conn_first_dev
         if span >= 1.0 and self._conn_k >= 10:
             self.rate = self._conn_k / span
+        self._restart_gap_late()
         return t
 
     def _device_missing(self, dev, dd, steps) -> None:

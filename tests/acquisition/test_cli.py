@@ -55,6 +55,46 @@ def test_kill_9_loses_at_most_one_second_then_the_run_continues(sims, tmp_path):
     r2 = aio.read(run)
     assert np.array_equal(r2.t[: len(t_before)], t_before)
     assert len(r2) > len(t_before) + 0.8 * RATE and (np.diff(r2.t) > 0).all()
+    # the time from the last sample on disk to the first of the new segment is a recorded gap
+    assert_restart_gap(man, t_before[-1], r2.t[len(t_before)])
+
+
+def assert_restart_gap(man, t_last, t_first):
+    """One "restart" gap from the last sample before to the first after, counted at the rate."""
+    gaps = [g for g in man["gaps"] if g["reason"] == "restart"]
+    assert len(gaps) == 1, man["gaps"]
+    (g,) = gaps
+    assert g["t_start"] == pytest.approx(t_last, abs=1e-9) and g["t_stop"] == pytest.approx(t_first, abs=1e-9)
+    expect = (t_first - t_last) * RATE - 1
+    assert g["samples_missing"] == pytest.approx(expect, abs=max(3, 0.01 * expect))
+    assert man["counters"]["samples_missing"] >= g["samples_missing"] > 0
+    assert man["gaps_total"] >= 1
+
+
+def test_a_continued_run_records_the_time_it_was_not_recording(sims, tmp_path):
+    """Record 2 s, wait 3 s, continue the same directory: the manifest has the ~3 s gap that an
+    analysis of the run sees in its time axis."""
+    run = tmp_path / "run"
+    link = tmp_path / "imu0"
+    sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=30.0, link=str(link), wait_for_reader=True)
+    sim.start()
+    args = ("--port", link, "--protocol", "vectornav", "--run-dir", run, "--status-every", 0)
+    out = subprocess.run(acquire_cmd(*args, "--duration", 2), cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    man = manifest(run)
+    assert man["gaps"] == [] and man["counters"]["samples_missing"] == 0
+    n1 = len(aio.read(run))
+    import time
+
+    time.sleep(3.0)
+    out = subprocess.run(acquire_cmd(*args, "--duration", 2), cwd=ROOT, capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    sim.stop()
+    man = manifest(run)
+    r = aio.read(run)
+    t_last, t_first = r.t[n1 - 1], r.t[n1]
+    assert t_first - t_last > 2.5  # the gap an analysis finds
+    assert_restart_gap(man, t_last, t_first)
 
 
 def test_sigterm_flushes_and_exits_0(sims, tmp_path):

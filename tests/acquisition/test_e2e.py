@@ -144,7 +144,7 @@ def test_disk_full_stops_the_run_cleanly(sims, tmp_path):
 
 
 def test_recorder_api_status_and_continue(sims, tmp_path):
-    sim = sims(protocol="mavlink", rate_hz=RATE, duration_s=2.5, wait_for_reader=True)
+    sim = sims(protocol="mavlink", rate_hz=RATE, duration_s=3.0, wait_for_reader=True)
     rec = Recorder(DeviceConfig(sim.path, "mavlink", name="fc", model="sim", serial="A1", rate_hz=RATE),
                    tmp_path / "run", duration_s=1.5)
     rec.start()
@@ -157,13 +157,20 @@ def test_recorder_api_status_and_continue(sims, tmp_path):
     assert rec.wait(5) and rec.status()["stop_reason"] == "duration"
     n1 = rec.status()["counters"]["samples_written"]
     assert n1 == pytest.approx(1.5 * RATE, rel=0.2)
-    # the same directory again: the run continues in a new segment, counters accumulate
+    # the same directory again (after a pause): the run continues in a new segment, counters accumulate
+    time.sleep(0.4)
     rec2 = Recorder(DeviceConfig(sim.path, "mavlink", serial="A1"), tmp_path / "run", duration_s=0.6)
     rec2.start()
     assert rec2.wait(5)
     man = manifest(tmp_path / "run")
     assert len(man["segments"]) == 2 and man["counters"]["frames_ok"] >= n1
-    assert man["counters"]["samples_written"] == len(aio.read(tmp_path / "run"))
+    r = aio.read(tmp_path / "run")
+    assert man["counters"]["samples_written"] == len(r)
+    # the pause between the two recorders is a gap of the run (device clock: MAVLink time_usec)
+    (g,) = [g for g in man["gaps"] if g["reason"] == "restart"]
+    assert g["t_start"] == pytest.approx(r.t[n1 - 1]) and g["t_stop"] == pytest.approx(r.t[n1])
+    assert g["samples_missing"] == pytest.approx((r.t[n1] - r.t[n1 - 1]) * RATE - 1, abs=3)
+    assert man["counters"]["samples_missing"] >= g["samples_missing"]
     with pytest.raises(Exception, match="another device"):
         Recorder(DeviceConfig(sim.path, "mavlink", serial="B2"), tmp_path / "run").start()
 

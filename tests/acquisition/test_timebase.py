@@ -157,6 +157,60 @@ def test_last_t_of_a_continued_run_is_respected():
     assert t[0] > 1000.0 and (np.diff(t) > 0).all()
 
 
+def _batches(n, dev=None):
+    v = np.full((n, 9), np.nan)
+    v[:, 8] = -1
+    if dev is not None:
+        v[:, 7] = dev
+    return v
+
+
+@pytest.mark.parametrize("nominal, prev", [(None, 100.0), (100.0, None), (None, None)])
+def test_a_continued_run_records_the_restart_gap_host_clock(nominal, prev):
+    """The first segment's last sample is at 10 s; the recorder restarts and the first new
+    sample arrives at 14 s: a 4 s "restart" gap, counted at the previous segment's rate (else
+    the configured one, else the estimate)."""
+    tb = Timebase(nominal_rate_hz=nominal, last_t=10.0, restart_rate_hz=prev)
+    out = []
+    for i in range(300):  # 3 s at 100 Hz, 1 sample per 10 ms read
+        out.append(tb.process(_batches(1), 14.0 + i * 0.01)[1])
+    out.append(tb.release()[1])
+    t = np.concatenate(out)
+    gaps = tb.pop_gaps()
+    assert [g["reason"] for g in gaps] == ["restart"]
+    (g,) = gaps
+    assert g["t_start"] == 10.0 and g["t_stop"] == t[0]
+    assert g["samples_missing"] == pytest.approx(399, abs=3)
+    assert tb.samples_missing == g["samples_missing"]
+    # later connections are reconnects again, not restarts
+    tb.new_connection()
+    tb.process(_batches(5), 20.0)
+    tb.release()
+    assert [g["reason"] for g in tb.pop_gaps()] == ["reconnect"]
+
+
+def test_a_continued_run_records_the_restart_gap_device_clock():
+    # no rate known before the first batch: counted once the device clock gives it
+    tb = Timebase(last_t=10.0)
+    tb.process(_batches(100, dev=500.0 + np.arange(100) / 200.0), 14.0)
+    (g,) = tb.pop_gaps()
+    assert g["reason"] == "restart" and g["t_start"] == 10.0
+    assert g["t_stop"] == pytest.approx(14.0 - 99 / 200.0)
+    assert g["samples_missing"] == pytest.approx((g["t_stop"] - 10.0) * 200 - 1, abs=1)
+    # with the previous segment's rate, counted at once
+    tb = Timebase(last_t=10.0, restart_rate_hz=100.0)
+    tb.process(_batches(1, dev=500.0), 14.0)
+    (g,) = tb.pop_gaps()
+    assert g["samples_missing"] == 399 and tb.samples_missing == 399
+
+
+def test_a_new_run_has_no_restart_gap():
+    tb = Timebase(nominal_rate_hz=100.0)
+    tb.process(_batches(50), 5.0)
+    tb.release()
+    assert tb.pop_gaps() == [] and tb.samples_missing == 0
+
+
 def test_a_stalled_sender_that_catches_up_is_not_a_gap():
     """A sender paused 0.6 s then sending its backlog in a burst (a loaded test harness) must not
     be counted as missing samples; a true gap of the same length is."""
