@@ -163,8 +163,11 @@ def orbslam3(ctx: Context) -> str:
 def basalt(ctx: Context) -> str:
     """Basalt calibration JSON (cereal, under ``value0``): the IMU keys, each a 3-vector.
 
-    JSON has no comments, so the header goes into a ``_comment`` list beside ``value0`` (cereal
-    finds members by name and ignores others). Basalt's ``*_noise_std`` / ``*_bias_std`` are
+    JSON has no comments, so the header goes into a ``_comment`` list *after* ``value0``. Basalt
+    loads the file with cereal's unnamed ``archive(calib)``, which takes the first member of the
+    top-level object by position, whatever its name (cereal's JSONInputArchive searches by name
+    only for named values): ``value0`` must come first. A member after it is never read. Inside
+    ``value0`` cereal finds the fields by name. Basalt's ``*_noise_std`` / ``*_bias_std`` are
     ``Vec3`` in current versions; with the default combine=max the three entries are equal.
     """
     gn, gk, an, ak = _four(ctx)
@@ -178,8 +181,7 @@ def basalt(ctx: Context) -> str:
         _units_lines(rate_text)
         + ["Basalt discretises itself: dicrete_time_gyro_noise_std() = gyro_noise_std * sqrt(imu_update_rate)"],
     )
-    doc = {
-        "_comment": head,
+    doc = {  # value0 first: cereal reads the unnamed top-level value by position
         "value0": {
             "imu_update_rate": float(rate),
             "accel_noise_std": vec(an),
@@ -187,5 +189,6 @@ def basalt(ctx: Context) -> str:
             "accel_bias_std": vec(ak),
             "gyro_bias_std": vec(gk),
         },
+        "_comment": head,
     }
     return json.dumps(doc, indent=4) + "\n"

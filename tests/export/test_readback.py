@@ -77,6 +77,15 @@ def test_orbslam3_settings(result, tmp_path, settings, kind):
     assert opencv_node_kind(text, tmp_path / "orb2.yaml", "IMU.Frequency") == kind
 
 
+def test_basalt_value0_is_the_first_member(result):
+    """Basalt loads with cereal's unnamed ``archive(calib)``: the first member of the top-level
+    object is read as the calibration, by position. The header comment must come after it."""
+    doc = json.loads(export(result, "basalt"))
+    assert list(doc) == ["value0", "_comment"]
+    assert isinstance(doc["value0"], dict) and "imu_update_rate" in doc["value0"]
+    assert any("imunoise" in line for line in doc["_comment"])
+
+
 def test_basalt_json_vec3(result):
     b = json.loads(export(result, "basalt"))["value0"]
     assert b["imu_update_rate"] == 200.0
