@@ -115,6 +115,31 @@ def _first(*candidates):
     return None
 
 
+def _describe_device(d: dict) -> str:
+    """A device description (a recorder's ``DeviceConfig``) as a label: its name, model and serial
+    number where set (``imu-a (BMI088, serial A1)``), else ``<protocol> on <port>``, else the
+    fields as ``key=value``."""
+    def txt(k):
+        v = d.get(k)
+        return "" if v is None or isinstance(v, (dict, list)) else str(v).strip()
+
+    name, model, serial, ident = txt("name"), txt("model"), txt("serial"), txt("id")
+    label = name or model
+    details = [x for x in ((model if name else ""), (f"serial {serial}" if serial else "")) if x]
+    if label:
+        return f"{label} ({', '.join(details)})" if details else label
+    if details:
+        return details[0]
+    if ident:
+        return ident
+    protocol, port = txt("protocol"), txt("port")
+    if protocol and port:
+        return f"{protocol} on {port}"
+    if protocol or port:
+        return protocol or port
+    return ", ".join(f"{a}={b}" for a, b in d.items() if txt(a)) or "not recorded in the analysis"
+
+
 class Context:
     """The analysis plus the export options, validated once, shared by every writer."""
 
@@ -183,7 +208,7 @@ class Context:
                 if isinstance(p, dict) and p.get(k) not in (None, "", {}):
                     v = p[k]
                     if isinstance(v, dict):
-                        v = _first(v.get("name"), v.get("model"), v.get("id")) or ", ".join(f"{a}={b}" for a, b in v.items())
+                        v = _describe_device(v)
                     return str(v)
         return None
 

@@ -1,6 +1,7 @@
 """Every export read back by its consumer's parser (or an equivalent), values checked against the
 analysis through the conversion the file states."""
 
+import copy
 import json
 import math
 
@@ -10,7 +11,7 @@ from pymavlink import mavparm
 
 from analysis.export import FORMATS, export
 
-from .conftest import TRUTH
+from .conftest import TRUTH, make_result
 from .readers import matlab_run, opencv_node_kind, opencv_read, qgc_params
 
 G, A = ("gx", "gy", "gz"), ("ax", "ay", "az")
@@ -203,3 +204,28 @@ def test_no_yaml_strings_for_small_numbers(fmt):
     want = 1e-10 * 200 if fmt == "ros" else 1e-05
     assert any(v == pytest.approx(want, rel=1e-12) for v in flat.values() if isinstance(v, float)) or \
         flat["angular_velocity_covariance"][0] == pytest.approx(want, rel=1e-12)
+
+
+def _run_result(**device):
+    """An analysis of a run directory: ``device`` is the recorder's DeviceConfig (pipeline._provenance)."""
+    from acquisition.config import DeviceConfig
+
+    dev = DeviceConfig("/dev/serial/by-id/usb-imu0", "vectornav", 921600, rate_hz=200.0, **device).to_dict()
+    return copy.deepcopy(make_result(device=dev, run={"run_id": "abc", "run_dir": "runs/a"}))
+
+
+@pytest.mark.parametrize("device, want", [
+    ({"name": "imu-a", "model": "VN-100", "serial": "0100123"}, "device: imu-a (VN-100, serial 0100123);"),
+    ({"name": "imu-a"}, "device: imu-a;"),
+    ({"model": "VN-100", "serial": "0100123"}, "device: VN-100 (serial 0100123);"),
+    ({"serial": "0100123"}, "device: serial 0100123;"),
+    ({}, "device: vectornav on /dev/serial/by-id/usb-imu0;"),
+])
+def test_header_device_of_a_run_directory(device, want):
+    """Not a dump of the recorder config (port=..., protocol=..., baud=..., name=, ...)."""
+    res = _run_result(**device)
+    text = export(res, "kalibr")
+    assert want in text, text[:800]
+    assert "baud" not in text and "protocol=" not in text
+    j = json.loads(export(res, "json"))
+    assert j["device"] == want.removeprefix("device: ").removesuffix(";")
