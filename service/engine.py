@@ -84,6 +84,18 @@ def export_formats() -> list[str]:
     return names if "json" in names else ["json", *names]
 
 
+def reader_options(fmt: str | None) -> tuple[str, ...] | None:
+    """The options the reader of ``fmt`` takes (``analysis.io.reader_options``), or None when that
+    is not known here (the readers not installed, no such format, a format left to detection)."""
+    try:
+        io = load("io")
+    except NotAvailable:
+        return None
+    if not fmt or fmt not in getattr(io, "FORMATS", {}) or not hasattr(io, "reader_options"):
+        return None
+    return tuple(io.reader_options(fmt))
+
+
 def describe(path, format: str | None) -> dict[str, Any]:
     """Validate a recording and return its metadata without holding a large file's samples in
     memory (``analysis.io.describe``); raises InputError for a bad file."""

@@ -14,6 +14,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 ID_MAX = 2**31 - 1  # ids are 32-bit integers on every backend
 IdIn = Annotated[int, Field(ge=1, le=ID_MAX)]
 State = Literal["queued", "running", "done", "failed"]
+TERMS = ("Q", "N", "B", "K", "R")  # the IEEE Std 952 terms
 _NAME = Field(min_length=1, max_length=200)
 
 
@@ -84,18 +85,64 @@ class DeviceOut(DeviceBase, _Out):
     baseline_analysis_id: int | None = None
 
 
-#: keyword options of analysis.pipeline.analyze_path a request may set: a plain identifier, and
-#: never the ones that name a file or replace what the service decides (a path from a request
-#: must not reach the filesystem: ``calibration`` is a path the pipeline opens)
+#: the keyword options of an analysis a request may set, and what each takes: those of
+#: ``analysis.pipeline.analyze`` (its docstring; it raises TypeError for any other) and
+#: ``read_options`` of ``analyze_path`` (the reader's options). Not ``calibration`` (a path the
+#: pipeline opens: a path from a request must not reach the filesystem), nor ``path``, ``format``
+#: or ``progress``, which the service sets. tests/service/test_units.py checks this against the
+#: pipeline.
+TAU_KEYWORDS = ("octave", "decade", "all", "log10", "log")  # analysis.deviation.taus.KEYWORDS
+ANALYSIS_OPTIONS: dict[str, str] = {
+    "channels": "a list of channel names or a comma-separated string of them",
+    "trim_warmup": "true or false",
+    "full_scale": "an object channel -> positive full scale (SI)",
+    "taus": f"one of {', '.join(TAU_KEYWORDS)} or a list of positive taus in s",
+    "max_tau_fraction": "a number in (0, 1]",
+    "fit_lines": "true or false",
+    "terms": "a non-empty list of Q, N, B, K, R",
+    "read_options": "an object of the reader's options, e.g. {\"topic\": \"/imu0\"}",
+}
 _OPTION_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
-_RESERVED_OPTIONS = ("path", "format", "progress", "calibration")
+
+
+def _is_num(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and x == x and abs(x) != float("inf")
+
+
+def _option_ok(k: str, v: Any) -> bool:
+    if k in ("trim_warmup", "fit_lines"):
+        return isinstance(v, bool)
+    if k == "channels":
+        return (isinstance(v, str) and bool(v.strip())) or (
+            isinstance(v, list) and bool(v) and all(isinstance(c, str) and c.strip() for c in v))
+    if k == "full_scale":
+        return isinstance(v, dict) and all(_is_num(x) and x > 0 for x in v.values())
+    if k == "taus":
+        return v in TAU_KEYWORDS if isinstance(v, str) else (
+            isinstance(v, list) and bool(v) and all(_is_num(x) and x > 0 for x in v))
+    if k == "max_tau_fraction":
+        return _is_num(v) and 0 < v <= 1
+    if k == "terms":
+        return isinstance(v, list) and bool(v) and all(t in TERMS for t in v)
+    if k == "read_options":
+        return isinstance(v, dict) and all(isinstance(r, str) and _OPTION_KEY.match(r) and r != "progress" for r in v)
+    return False
 
 
 def _analysis_options(v: dict[str, Any] | None) -> dict[str, Any] | None:
-    for k in v or {}:
-        if not _OPTION_KEY.match(k) or k in _RESERVED_OPTIONS:
-            raise ValueError(f"not an analysis option: {k!r}")
+    """Names and simple types of analysis options, checked when the request is made (not when the
+    job runs, perhaps in the night): 422 naming the option and what is valid."""
+    for k, x in (v or {}).items():
+        if k not in ANALYSIS_OPTIONS:
+            raise ValueError(f"not an analysis option: {k[:64]!r}; valid options: {', '.join(ANALYSIS_OPTIONS)}")
+        if not _option_ok(k, x):
+            raise ValueError(f"analysis option {k!r} must be {ANALYSIS_OPTIONS[k]}, not {_short(x)}")
     return v
+
+
+def _short(x: Any) -> str:
+    r = repr(x)
+    return r if len(r) <= 60 else r[:57] + "..."
 
 
 #: the options of an analysis, wherever a request gives them (an analysis, a run that is analysed
@@ -134,7 +181,9 @@ class RunOut(_Out):
 # -- analyses ----------------------------------------------------------------------------------
 class AnalysisCreate(BaseModel):
     run_id: IdIn
-    options: AnalysisOptions = Field(default_factory=dict, description="Keyword options of analysis.pipeline.analyze_path.")
+    options: AnalysisOptions = Field(
+        default_factory=dict,
+        description="Keyword options of the analysis: " + "; ".join(f"{k}: {w}" for k, w in ANALYSIS_OPTIONS.items()) + ".")
 
 
 class AnalysisSummary(_Out):
@@ -213,7 +262,6 @@ class ScheduleOut(_Out):
 
 
 # -- baselines ---------------------------------------------------------------------------------
-TERMS = ("Q", "N", "B", "K", "R")
 
 
 class BaselineSet(BaseModel):

@@ -315,6 +315,38 @@ def test_analysis_job(srv, c, analysis, run_id):
     assert listed[0]["id"] == analysis["id"] and "result" not in listed[0]
 
 
+def test_unknown_analysis_options_are_422_up_front(srv, c, run_id):
+    """An option the pipeline does not take, or of the wrong type, is refused when the request is
+    made (naming it and the valid ones), not accepted with 202 to fail in the job."""
+    h = srv.auth
+    before = len(c.get("/api/v1/analyses", params={"run_id": run_id}).json())
+    for bad, says in [({"nonsense": 1}, "nonsense"), ({"trim_warmup": "yes"}, "trim_warmup"),
+                      ({"max_tau_fraction": -1}, "max_tau_fraction"), ({"terms": ["N", "X"]}, "terms"),
+                      ({"read_options": {"topic": "/imu0"}}, "topic")]:  # the csv reader takes no topic
+        r = c.post("/api/v1/analyses", json={"run_id": run_id, "options": bad}, headers=h)
+        assert r.status_code == 422, (bad, r.status_code, r.text)
+        assert says in r.json()["detail"], (bad, r.json()["detail"])
+    detail = c.post("/api/v1/analyses", json={"run_id": run_id, "options": {"nonsense": 1}}, headers=h).json()["detail"]
+    assert "valid options: channels, trim_warmup, full_scale, taus, max_tau_fraction, fit_lines, terms, read_options" in detail
+    assert len(c.get("/api/v1/analyses", params={"run_id": run_id}).json()) == before  # nothing queued
+    # the same check wherever a request gives analysis options: a recording, a schedule
+    dev = c.post("/api/v1/devices", json={"name": "opt-imu", "port": "/dev/null", "protocol": "csv"}, headers=h).json()
+    for path, body in [("/api/v1/runs", {"device_id": dev["id"], "analyse": True}),
+                       ("/api/v1/schedules", {"name": "opt", "device_id": dev["id"], "at": "22:00", "duration_s": 60})]:
+        for bad in ({"nonsense": 1}, {"read_options": {"topic": "/imu0"}}):
+            r = c.post(path, json={**body, "options": bad}, headers=h)
+            assert r.status_code == 422, (path, bad, r.status_code, r.text)
+            want = "not an analysis option: 'nonsense'" if "nonsense" in bad else "rundir reader (read_options): topic"
+            assert want in r.json()["detail"], (path, r.json()["detail"])
+    # valid options still go through
+    r = c.post("/api/v1/analyses", json={"run_id": run_id, "options": {"channels": ["gx", "gy", "gz"], "trim_warmup": True,
+                                                                        "taus": "octave", "fit_lines": True}}, headers=h)
+    assert r.status_code == 202, r.text
+    a = wait_analysis(c, r.json()["id"])
+    if a["state"] == "done":
+        assert set(a["result"]["channels"]) == {"gx", "gy", "gz"}
+
+
 def _need_done(analysis):
     if analysis["state"] != "done":
         pytest.skip(f"analysis {analysis['state']}: {analysis['error']}")

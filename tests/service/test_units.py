@@ -138,6 +138,45 @@ def test_analysis_options_never_name_a_file(schema, base):
             model(**base, options=bad)
 
 
+def test_analysis_options_are_those_of_the_pipeline():
+    """The options a request may set are the ones analysis.pipeline.analyze documents and takes
+    (plus analyze_path's read_options); every other name is a 422 naming the valid ones."""
+    import inspect
+    import re
+
+    import pydantic
+
+    from analysis import pipeline
+    from analysis.deviation.taus import KEYWORDS
+    from service.schemas import ANALYSIS_OPTIONS, TAU_KEYWORDS, AnalysisCreate
+
+    params = re.findall(r"^    (\w+) : ", inspect.getdoc(pipeline.analyze).replace("\n", "\n    "), re.M)
+    assert set(params) - {"recording", "progress"} == set(ANALYSIS_OPTIONS) - {"read_options"}
+    assert "read_options" in inspect.signature(pipeline.analyze_path).parameters
+    assert set(TAU_KEYWORDS) == set(KEYWORDS)
+    valid = {"channels": ["gx", "gy"], "trim_warmup": True, "full_scale": {"gx": 8.7}, "taus": "decade",
+             "max_tau_fraction": 0.25, "fit_lines": False, "terms": ["N", "K"]}
+    assert set(valid) | {"read_options"} == set(ANALYSIS_OPTIONS)
+    for k, v in valid.items():  # analyze checks the names before it looks at the recording
+        with pytest.raises(Exception) as e:
+            pipeline.analyze(None, **{k: v})
+        assert "unknown option" not in str(e.value), (k, e.value)
+    with pytest.raises(TypeError, match="unknown option"):
+        pipeline.analyze(None, nonsense=1)
+    assert AnalysisCreate(run_id=1, options={**valid, "read_options": {"segments": 2}}).options["taus"] == "decade"
+    for bad, says in [({"nonsense": 1}, "not an analysis option: 'nonsense'; valid options: channels, trim_warmup"),
+                      ({"_consume": True}, "not an analysis option: '_consume'"),
+                      ({"trim_warmup": "yes"}, "'trim_warmup' must be true or false, not 'yes'"),
+                      ({"taus": "weekly"}, "'taus' must be one of octave"), ({"taus": [1, -2]}, "'taus'"),
+                      ({"max_tau_fraction": 2}, "'max_tau_fraction' must be a number in (0, 1]"),
+                      ({"terms": ["N", "X"]}, "'terms'"), ({"terms": "NK"}, "'terms'"), ({"channels": 3}, "'channels'"),
+                      ({"full_scale": {"gx": "big"}}, "'full_scale'"),
+                      ({"read_options": {"progress": 1}}, "'read_options'"), ({"read_options": [1]}, "'read_options'")]:
+        with pytest.raises(pydantic.ValidationError) as e:
+            AnalysisCreate(run_id=1, options=bad)
+        assert says in str(e.value), (bad, str(e.value))
+
+
 def test_upload_that_cannot_be_stored_is_507(tmp_path):
     """A write error while an upload streams to disk (here the file size limit, as a full disk would)
     is the server's 507, not the client's 'malformed multipart body' 400; no partial file stays."""

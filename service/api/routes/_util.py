@@ -19,3 +19,18 @@ def runtime_or_503():
     if runtime is None:
         raise HTTPException(503, "the service runtime is not running")
     return runtime
+
+
+def check_read_options(options: dict | None, fmt: str | None) -> None:
+    """422 for a ``read_options`` key the reader of ``fmt`` does not take (the names and types of
+    the other analysis options are checked by the request schema)."""
+    from service.engine import reader_options
+
+    given = (options or {}).get("read_options") or {}
+    takes = reader_options(fmt)
+    if not given or takes is None:
+        return
+    unknown = sorted(set(given) - set(takes))
+    if unknown:
+        raise HTTPException(422, f"not an option of the {fmt} reader (read_options): {', '.join(unknown)}; "
+                                 + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))

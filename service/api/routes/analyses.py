@@ -9,7 +9,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from sqlalchemy import select
 
 from service.api.deps import PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
-from service.api.routes._util import get_or_404, runtime_or_503
+from service.api.routes._util import check_read_options, get_or_404, runtime_or_503
 from service.baselines import compare
 from service.config import settings
 from service.engine import NotAvailable, export_formats, load
@@ -44,6 +44,7 @@ def create_analysis(body: AnalysisCreate, session: SessionDep):
         raise HTTPException(422, f"run {body.run_id} does not exist")
     if run.state == "recording":
         raise HTTPException(409, f"run {run.id} is still recording; analyse it when it has ended")
+    check_read_options(body.options, run.format)
     rt = runtime_or_503()  # before the row exists: a refused request leaves nothing queued
     a = Analysis(run_id=run.id, state="queued", progress=0.0, options=body.options, message="queued")
     session.add(a)

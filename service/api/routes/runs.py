@@ -12,7 +12,7 @@ from sqlalchemy import select
 
 from service import uploads
 from service.api.deps import PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
-from service.api.routes._util import get_or_404, runtime_or_503
+from service.api.routes._util import check_read_options, get_or_404, runtime_or_503
 from service.config import settings
 from analysis.errors import ImunoiseError
 from service.engine import NotAvailable, describe, io_formats
@@ -139,6 +139,7 @@ def download_run(run_id: PathId, session: SessionDep):
              responses={409: {"model": Error}, 422: {"model": Error}, 503: {"model": Error}, 507: {"model": Error}})
 def start_run(body: RunStart, session: SessionDep):
     """Start recording on a device (until duration_s, or until stopped)."""
+    check_read_options(body.options, "rundir")  # what the analysis will read
     rt = runtime_or_503()
     try:
         run_id = rt.recordings.start(body.device_id, body.duration_s, analyse=body.analyse, options=body.options)

@@ -4,7 +4,7 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 
 from service.api.deps import PathId, Offset, ReadAccess, SessionDep, WriteAccess
-from service.api.routes._util import get_or_404
+from service.api.routes._util import check_read_options, get_or_404
 from service.models import Device, Schedule, ScheduleRun
 from service.scheduling import cron_of, trigger
 from service.schemas import Error, ScheduleCreate, ScheduleOut, ScheduleRunOut, ScheduleUpdate
@@ -47,6 +47,7 @@ def create_schedule(body: ScheduleCreate, session: SessionDep):
     record 8 h from device 1, then analyse it and keep the report."""
     if session.get(Device, body.device_id) is None:
         raise HTTPException(422, f"device {body.device_id} does not exist")
+    check_read_options(body.options, "rundir")  # a schedule records run directories
     try:
         cron = cron_of(body.cron, body.at)
     except ValueError as e:
@@ -70,6 +71,7 @@ def get_schedule(schedule_id: PathId, session: SessionDep):
 def update_schedule(schedule_id: PathId, body: ScheduleUpdate, session: SessionDep):
     sch = get_or_404(session, Schedule, schedule_id, "schedule")
     data = body.model_dump(exclude_unset=True)
+    check_read_options(data.get("options"), "rundir")
     if "cron" in data or "at" in data:
         try:
             sch.cron = cron_of(data.pop("cron", None), data.pop("at", None))
