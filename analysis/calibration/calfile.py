@@ -57,7 +57,8 @@ def _cov(lsq) -> dict:
     return {"parameters": list(lsq.names), "matrix": _l(lsq.cov)}
 
 
-def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motions, notes, source="") -> dict:
+def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motions, notes, source="",
+          rejected_motions=None) -> dict:
     """The CAL.json document from the stage results of :func:`analysis.calibration.fit`."""
     simplified = model == "simplified"
     if acc.mode == "known_poses":
@@ -156,6 +157,7 @@ def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motio
         "static_intervals": ivs,
         "constant_rate_segments": [iv.to_dict() for iv in det.constant_rate],
         "motions": motion_list,
+        "rejected_motions": [dict(r) for r in (rejected_motions or [])],
         "detection": {k: v for k, v in det.to_dict().items() if k not in ("static_intervals", "constant_rate_segments")},
         "notes": list(notes),
         "source": str(source),

@@ -7,6 +7,8 @@
    (:mod:`analysis.calibration.temperature`); when the calibration recording has a temperature
    column, its samples are brought to the reference temperature first;
 2. rests and constant-rate segments (:mod:`analysis.calibration.static`), saturation check;
+   (the motions between rests are checked for a clipped gyro in stage 4: a saturated motion is
+   left out of the fit, with a note, or the fit fails naming it when too few motions are left);
 3. accelerometer (:mod:`analysis.calibration.accel`): known poses (Eq. 19-20) or unknown poses
    (gravity magnitude);
 4. gyroscope bias and ``G_g`` from the rests, then ``S_g``, ``M_g`` from the motion
@@ -27,7 +29,7 @@ from analysis.calibration._common import G0, CalibrationError, sensor_block
 from analysis.calibration.accel import AccelFit, distinct_directions, fit_known_poses, fit_unknown_poses
 from analysis.calibration.gyro import Motion, fit_bias, fit_motion, rotation_angle
 from analysis.calibration.poses import match_poses
-from analysis.calibration.static import check_saturation, detect_static, pool_sem
+from analysis.calibration.static import check_saturation, detect_static, find_clipping, pool_sem
 from analysis.calibration.temperature import fit_thermal, temperature_offset
 from analysis.types import Recording
 
@@ -170,7 +172,8 @@ def fit(
     _progress(progress, 0.1, "detecting rests")
     det = detect_static(work, **det_opts)
     statics = det.static
-    check_saturation(work, statics + det.constant_rate)
+    # on the raw samples: a temperature correction would move a clipped channel off its rail
+    check_saturation(recording, statics + det.constant_rate)
     pool_sem(statics, work)
     if not statics:
         extra = f" ({len(det.constant_rate)} constant-rate segment(s) found)" if det.constant_rate else ""
@@ -210,14 +213,23 @@ def fit(
     # 5. gyroscope: motion
     mf = None
     motions: list[Motion] = []
+    saturated: list[dict] = []
     rates_used = []
     if not simplified:
         _progress(progress, 0.6, "gyroscope scale and misalignment")
         motions = _motions(work, det, statics, acc, gb, rotations)
+        n_motions = len(motions)
+        motions, saturated = _drop_saturated(recording, statics, motions)
         rates_used = _rates(work, det, acc, gb, rotations)
         rotated = [m for m in motions if rotation_angle(m.y, m.t) > np.radians(10)]
         has_angle = any(m.angle is not None for m in motions)
         if not rotated and not rates_used and not has_angle:
+            if saturated:
+                raise CalibrationError(
+                    f"gyroscope scale and misalignment (S_g, M_g): {_saturation_text(saturated, n_motions)}; "
+                    "no unsaturated rotation between rests is left. Use a larger gyro full-scale range or turn "
+                    "more slowly (or use --model simplified)"
+                )
             raise CalibrationError(
                 "gyroscope scale and misalignment (S_g, M_g): the IMU never rotates between rests "
                 "(no motion turns it by 10 deg or more) and no constant-rate segment at a known rate was "
@@ -225,9 +237,25 @@ def fit(
             )
         if rotations and rotations.get("rates") is None and det.constant_rate:
             notes.append(f"{len(det.constant_rate)} constant-rate segment(s) found but no known rates given: not used")
-        mf = fit_motion(motions if use_gravity_rotations else [m for m in motions if m.angle is not None],
-                        rates_used, form=gyro_misalignment, use_gravity=use_gravity_rotations,
-                        rate_cov=gb.lsq.cov)
+        try:
+            mf = fit_motion(motions if use_gravity_rotations else [m for m in motions if m.angle is not None],
+                            rates_used, form=gyro_misalignment, use_gravity=use_gravity_rotations,
+                            rate_cov=gb.lsq.cov)
+        except CalibrationError as e:
+            if not saturated:
+                raise
+            # the solver's advice (rotate about all three axes) is not what is wrong here
+            why = str(e).replace("gyroscope scale and misalignment: ", "", 1)
+            why = why.replace("; rotate about all three axes, with axes that are not vertical", "")
+            raise CalibrationError(
+                f"gyroscope scale and misalignment (S_g, M_g): {_saturation_text(saturated, n_motions)}; "
+                f"the {len(motions)} unsaturated motion(s) left cannot determine them ({why}). Use a larger gyro "
+                "full-scale range or turn more slowly"
+            ) from None
+        if saturated:
+            notes.append(f"{_saturation_text(saturated, n_motions, in_file=True)}: left out of the fit of S_g and M_g "
+                         f"(fitted from the other {len(motions)} motion(s)"
+                         + (f" and {len(rates_used)} known rate(s)" if rates_used else "") + ")")
     elif rotations:
         notes.append("the simplified model fits biases only: the known rotations are not used")
 
@@ -244,6 +272,7 @@ def fit(
         tm_g=tm_g,
         gravity=gravity,
         motions=motions,
+        rejected_motions=saturated,
         notes=notes,
         source=recording.source,
     )
@@ -312,6 +341,41 @@ def _motions(work: Recording, det, statics, acc: AccelFit, gb, rotations) -> lis
         out.append(Motion(y=y, t=tt, u0=u0, u1=u1, var_dir=var_dir, var_angle=var_angle, index=k,
                           angle=angles.get(k)))
     return out
+
+
+def _drop_saturated(recording: Recording, statics, motions: list[Motion]) -> tuple[list[Motion], list[dict]]:
+    """The motions whose raw gyro is not clipped, and one entry per clipped motion (``fit.rejected_motions``).
+
+    A gyro clipped at full scale during a turn under-reads the rate for as long as it is clipped: the
+    integrated rotation is wrong and so would be ``S_g`` and ``M_g`` fitted to it.
+    """
+    spans = [_gap(statics[m.index], statics[m.index + 1]) for m in motions]
+    by: dict[int, list[dict]] = {}
+    for h in find_clipping(recording, spans, sensor="gyro"):
+        by.setdefault(h["span"], []).append(h)
+    kept = [m for i, m in enumerate(motions) if i not in by]
+    rejected = []
+    for i in sorted(by):
+        m = motions[i]
+        parts = [f"{h['channel']} stuck at its {h['side']} {h['value']:+.4g} rad/s for {h['samples']} samples "
+                 f"({h['t0']:.2f}-{h['t1']:.2f} s)" for h in by[i]]
+        rejected.append({
+            "motion": m.index,
+            "start_s": float(m.t[0]),
+            "end_s": float(m.t[-1]),
+            "saturated": [{k: h[k] for k in ("channel", "side", "value", "samples", "run", "t0", "t1")} for h in by[i]],
+            "reason": f"motion {m.index} (rest {m.index} to rest {m.index + 1}, {m.t[0]:.2f}-{m.t[-1]:.2f} s): "
+                      + ", ".join(parts),
+        })
+    return kept, rejected
+
+
+def _saturation_text(rejected: list[dict], total: int, show: int = 4, in_file: bool = False) -> str:
+    shown = "; ".join(r["reason"] for r in rejected[:show])
+    if len(rejected) > show:
+        shown += f"; and {len(rejected) - show} more" + (" (fit.rejected_motions)" if in_file else "")
+    return (f"the gyro is saturated (clipped at its full scale) during {len(rejected)} of the {total} motion(s) "
+            f"between rests, whose rotation then cannot be integrated: {shown}")
 
 
 def _rates(work: Recording, det, acc: AccelFit, gb, rotations):

@@ -37,7 +37,8 @@ from analysis import chi2
 from analysis.calibration._common import G0, CalibrationError, sensor_block
 from analysis.types import ACCEL_CHANNELS, GYRO_CHANNELS
 
-__all__ = ["Interval", "Detection", "detect_static", "moving_var", "interval_stats", "pool_sem", "check_saturation"]
+__all__ = ["Interval", "Detection", "detect_static", "moving_var", "interval_stats", "pool_sem", "check_saturation",
+           "find_clipping"]
 
 CHANNELS6 = GYRO_CHANNELS + ACCEL_CHANNELS
 
@@ -341,7 +342,9 @@ def detect_static(
             sig2[c] = max(lsb * lsb / 12.0, 1e-24)
     # never static: the quiet windows are smooth motion, not noise (var(diff)/2 far below)
     bd = _block_var(np.diff(x, axis=0), w) / 2.0
-    sig2_diff = np.quantile(bd, 0.10, axis=0) / q10
+    # (windows where a channel does not change at all, clipped at full scale, say nothing here either)
+    sig2_diff = np.array([np.quantile(bd[bd[:, c] > 0, c], 0.10) if np.any(bd[:, c] > 0) else 0.0
+                          for c in range(6)]) / q10
     gyro_ratio = sig2[:3] / np.maximum(sig2_diff[:3], 1e-300)
     if np.all(gyro_ratio > 25.0):
         raise CalibrationError(
@@ -435,7 +438,10 @@ def check_saturation(recording, intervals: list[Interval], *, min_fraction: floa
     x = np.concatenate((sensor_block(recording, "gyro"), sensor_block(recording, "accel")), axis=1)
     hi = x.max(axis=0)
     lo = x.min(axis=0)
-    for k, iv in enumerate(intervals):
+    count = {}
+    for iv in intervals:
+        kind = "rest" if iv.kind == "static" else "constant-rate segment"
+        k = count[kind] = count.get(kind, -1) + 1
         seg = x[iv.start : iv.stop]
         for c in range(6):
             col = seg[:, c]
@@ -451,8 +457,104 @@ def check_saturation(recording, intervals: list[Interval], *, min_fraction: floa
                     if at <= np.count_nonzero(inner == nxt):
                         continue
                 raise CalibrationError(
-                    f"channel {CHANNELS6[c]} is saturated in rest {k} "
+                    f"channel {CHANNELS6[c]} is saturated in {kind} {k} "
                     f"({iv.t0:.2f}-{iv.t1:.2f} s): {100 * frac:.0f}% of its samples sit on the "
                     f"recording's {word} {ext:.6g}; the sensor's range is too small for this pose "
                     "(use a larger full-scale range)"
                 )
+
+
+def _longest_run(mask: np.ndarray) -> tuple[int, int]:
+    runs = _runs(mask)
+    return max(runs, key=lambda r: r[1] - r[0], default=(0, 0))
+
+
+def _rail_excess(t: np.ndarray, col: np.ndarray, r0: int, r1: int, value: float, sign: float) -> float | None:
+    """How far a signal would have gone past ``value`` over samples ``r0:r1``, in units of the
+    tolerance (above 1: it would have, a rail): a quadratic in time fitted to up to 20 samples on
+    each side of the run, its extreme over the run compared with the rail; the tolerance is 3 rms
+    residuals of that fit plus one output step. None when a side has fewer than 3 samples."""
+    k = max(5, min(r1 - r0, 20))
+    left = np.arange(max(r0 - k, 0), r0)
+    right = np.arange(r1, min(r1 + k, len(col)))
+    if len(left) < 3 or len(right) < 3:
+        return None
+    idx = np.concatenate((left, right))
+    tc = 0.5 * (t[r0] + t[r1 - 1])
+    span = max(t[r1 - 1] - t[r0], t[1] - t[0])
+    u = (t[idx] - tc) / span
+    A = np.stack((np.ones_like(u), u, u * u), axis=1)
+    coef, *_ = np.linalg.lstsq(A, col[idx], rcond=None)
+    resid = col[idx] - A @ coef
+    rms = float(np.sqrt(np.sum(resid**2) / max(len(idx) - 3, 1)))
+    ur = (t[r0:r1] - tc) / span
+    pred = coef[0] + coef[1] * ur + coef[2] * ur * ur
+    vals = np.unique(col[min(left[0], r0) : r1 + len(right)])
+    step = float(np.min(np.diff(vals))) if len(vals) > 1 else 0.0
+    tol = 3.0 * rms + step
+    excess = float(np.max(sign * (pred - value)))
+    return excess / tol if tol > 0 else (np.inf if excess > 0 else 0.0)
+
+
+def find_clipping(recording, spans, *, sensor: str = "gyro", min_run: int = 3) -> list[dict]:
+    """The channels of ``sensor`` clipped at full scale inside the sample ranges ``spans`` (motions).
+
+    A motion that turns faster than the gyro's range reads the full-scale value for as long as it
+    does: a rail. Within a span, a channel is clipped at the recording's maximum (or minimum) when at
+    least ``min_run`` consecutive samples sit exactly on it and more than three times as many samples
+    sit on it as on the next value inside. A smooth, unclipped peak passes its top value once, or, with
+    quantization, a few times: a parabolic peak spends at most 1 / (sqrt(2) - 1) = 2.4 times as long
+    on its top output step as on the next, and noise thins it out further (the pile-up criterion of
+    :mod:`analysis.noise.checks`, with a margin for that). Works on the raw samples (before any
+    temperature correction, which would move the rail off one value).
+
+    Parameters
+    ----------
+    recording : Recording
+    spans : list of (start, stop)
+        Sample ranges, stop exclusive.
+    sensor : {"gyro", "accel"}
+    min_run : int
+        Fewest consecutive samples on the extreme that count as a rail.
+
+    Returns
+    -------
+    list of dict
+        One per clipped (span, channel, side): ``span`` (index into ``spans``), ``channel``
+        (``"gx"`` ...), ``side`` (``"maximum"`` / ``"minimum"``), ``value`` (the rail, SI),
+        ``samples`` (how many sit on it in the span), ``run`` (the longest run of them),
+        ``t0``, ``t1`` (s, first and last clipped sample).
+    """
+    x = sensor_block(recording, sensor)
+    names = GYRO_CHANNELS if sensor == "gyro" else ACCEL_CHANNELS
+    hi = x.max(axis=0)
+    lo = x.min(axis=0)
+    t = np.asarray(recording.t, dtype=float)
+    out = []
+    for i, (a, b) in enumerate(spans):
+        seg = x[a:b]
+        for c in range(3):
+            col = seg[:, c]
+            for ext, side in ((hi[c], "maximum"), (lo[c], "minimum")):
+                at = col == ext
+                cnt = int(np.count_nonzero(at))
+                if cnt < min_run:
+                    continue
+                r0, r1 = _longest_run(at)
+                run = r1 - r0
+                if run < min_run:
+                    continue
+                inner = col[~at]
+                if inner.size:
+                    nxt = inner.max() if side == "maximum" else inner.min()
+                    if cnt <= 2 * np.count_nonzero(inner == nxt):
+                        continue
+                # a quantized smooth peak can sit on its top step for a few samples: a rail is where
+                # the signal around the run heads past it
+                ex = _rail_excess(t[a:b], col, r0, r1, ext, 1.0 if side == "maximum" else -1.0)
+                if ex is not None and ex <= 1.0:
+                    continue
+                idx = np.flatnonzero(at) + a
+                out.append({"span": i, "channel": names[c], "side": side, "value": float(ext), "samples": cnt,
+                            "run": int(run), "t0": float(t[idx[0]]), "t1": float(t[idx[-1]])})
+    return out
