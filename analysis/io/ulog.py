@@ -1,6 +1,8 @@
 """PX4 ULog (``.ulg``) IMU data through ``pyulog``.
 
-Streams, best first (the first one the log has is used unless ``topic=`` says otherwise):
+Streams (``topic=`` chooses one; without it the log's only stream set is used, or the only one
+that gives both gyro and accel; with several such, or several and none complete, the reader
+refuses and lists them):
 
 1. ``sensor_gyro_fifo`` + ``sensor_accel_fifo``: the raw FIFO samples (SDLOG_PROFILE "raw FIFO"):
    ``samples`` valid int16 values per message in ``x[32] y[32] z[32]``, times ``scale`` (rad/s,
@@ -20,6 +22,9 @@ topic : str, optional
 instance : int, optional
     The ``multi_id`` of the sensor (sensor_gyro 0, 1, 2 for several IMUs). With several and no
     choice an :class:`~analysis.errors.InputError` lists them.
+
+On the command line these are ``imunoise analyze LOG.ulg --topic NAME -O instance=N``. A log
+without IMU data is refused with the names of the messages it does hold.
 progress : callable, optional
     ``progress(fraction, message)``.
 
@@ -48,8 +53,25 @@ STREAMS = {
     "sensor_accel_fifo": (None, "sensor_accel_fifo"),
     "sensor_accel": (None, "sensor_accel"),
 }
-PREFERENCE = ("sensor_gyro_fifo", "sensor_gyro", "sensor_combined")
 ALL_TOPICS = sorted({t for pair in STREAMS.values() for t in pair if t})
+
+
+#: how the options are spelt in the errors (the CLI's --topic maps to ``topic``)
+HOW_TOPIC = "--topic NAME (reader option topic=NAME)"
+HOW_INSTANCE = "-O instance=N (reader option instance=N)"
+
+
+class _Seen(list):
+    """pyulog's message filter (it only asks ``name in filter``) that also remembers every logged
+    message name it was asked about, so an error can say what the log holds."""
+
+    def __init__(self, names):
+        super().__init__(names)
+        self.seen: dict[str, int] = {}
+
+    def __contains__(self, name) -> bool:
+        self.seen[name] = self.seen.get(name, 0) + 1
+        return super().__contains__(name)
 
 
 def sniff(path) -> bool:
@@ -136,8 +158,9 @@ def read(path, *, topic: str | None = None, instance: int | None = None, progres
         raise InputError(p, f"topic must be one of {', '.join(STREAMS)}, not {topic!r}")
     if progress:
         progress(0.0, "parsing ULog")
+    wanted = _Seen(ALL_TOPICS)
     try:
-        ulog = ULog(str(p), ALL_TOPICS)
+        ulog = ULog(str(p), wanted)
     except Exception as e:  # pyulog raises ULogException, struct.error, IndexError on bad files
         raise InputError(p, f"cannot parse the ULog: {' '.join(str(e).split()) or type(e).__name__}") from None
     if progress:
@@ -147,12 +170,11 @@ def read(path, *, topic: str | None = None, instance: int | None = None, progres
         if len(ds.data.get("timestamp", ())):
             present.setdefault(ds.name, {})[ds.multi_id] = ds.data
     if not present:
-        raise InputError(p, f"no IMU data: the log has none of {', '.join(ALL_TOPICS)} "
-                            f"(set SDLOG_PROFILE to log sensor data)")
+        raise InputError(p, f"no IMU data: the log has none of {', '.join(ALL_TOPICS)} with samples; "
+                            f"it holds: {_logged(wanted.seen, ulog)} (set SDLOG_PROFILE to log sensor data)")
+    notes: list[str] = []
     if topic is None:
-        topic = next((s for s in PREFERENCE if STREAMS[s][0] in present), None)
-        if topic is None:
-            topic = next(s for s in ("sensor_accel_fifo", "sensor_accel") if STREAMS[s][1] in present)
+        topic = _choose(p, present, instance, notes)
     gname, aname = STREAMS[topic]
     names = [n for n in (gname, aname) if n]
     if not any(n in present for n in names):
@@ -161,13 +183,13 @@ def read(path, *, topic: str | None = None, instance: int | None = None, progres
     if instance is None:
         if len(instances) > 1:
             raise InputError(p, f"several IMU instances: {_describe({n: present[n] for n in names if n in present})}; "
-                                "choose one with the reader option instance=N")
+                                f"choose one with {HOW_INSTANCE}")
         instance = instances[0]
     instance = int(instance)
     got = {n: present.get(n, {}).get(instance) for n in names}
     if all(v is None for v in got.values()):
         raise InputError(p, f"no instance {instance} of {topic}; the log has: {_describe(present)}")
-    notes, temp = [], None
+    temp = None
     streams = {}
     for role, name in (("gyro", gname), ("accel", aname)):
         d = got.get(name) if name else None
@@ -225,6 +247,55 @@ def read(path, *, topic: str | None = None, instance: int | None = None, progres
     if progress:
         progress(1.0, "read ULog")
     return Recording(t=(t - t0) / 1e6, data=data, channels=channels, temp=temps, source=str(p), meta=meta)
+
+
+def _sets(have) -> list[tuple[str, str]]:
+    """The stream sets among the message names ``have``: (the topic option choosing it, what it gives)."""
+    out = []
+    for g, a in (("sensor_gyro_fifo", "sensor_accel_fifo"), ("sensor_gyro", "sensor_accel")):
+        if g in have:
+            out.append((g, "gyro + accel" if a in have else "gyro only"))
+        elif a in have:
+            out.append((a, "accel only"))
+    if "sensor_combined" in have:
+        out.append(("sensor_combined", "gyro + accel"))
+    return out
+
+
+def _choose(p: Path, present: dict, instance, notes: list) -> str:
+    """The stream set to read when no topic was given: the only one, or the only one with both
+    gyro and accel; else an InputError listing them and how to choose."""
+    have = {n for n, ids in present.items() if instance is None or int(instance) in ids} or set(present)
+    cands = _sets(have)
+    if len(cands) == 1:
+        return cands[0][0]
+    full = [c for c, what in cands if what == "gyro + accel"]
+    if len(full) == 1:
+        others = ", ".join(f"{c} ({what})" for c, what in cands if c != full[0])
+        notes.append(f"{full[0]} read: the only stream set with both gyro and accel (also in the log: {others}; "
+                     f"choose with {HOW_TOPIC})")
+        return full[0]
+
+    def members(c):
+        g, a = STREAMS[c]
+        return _describe({n: present[n] for n in (g, a) if n and n in present})
+
+    listed = "; ".join(f"{c}: {what}: {members(c)}" for c, what in cands)
+    why = "several stream sets with gyro and accel" if full else "several IMU streams, none with both gyro and accel"
+    raise InputError(p, f"{why}: {listed}; choose one with {HOW_TOPIC}, NAME one of {', '.join(c for c, _ in cands)}")
+
+
+def _logged(seen: dict, ulog) -> str:
+    """The message names the log subscribes (with their instance counts), else its formats."""
+    names = dict(seen)
+    if not names:  # a pyulog that no longer asks the filter per message: the defined formats
+        names = {n: 0 for n in getattr(ulog, "message_formats", {}) or {}}
+    if not names:
+        return "no logged messages"
+    shown = sorted(names)
+    more = len(shown) - 60
+    text = ", ".join(f"{n} ({names[n]} instances)" if names[n] > 1 else n for n in shown[:60])
+    return text + (f" and {more} more" if more > 0 else "")
 
 
 def _describe(present: dict) -> str:

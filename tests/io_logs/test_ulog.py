@@ -115,3 +115,74 @@ def test_instances_and_missing_data(tmp_path):
     bad.write_bytes(b"not a ulog at all")
     with pytest.raises(InputError, match="bad.ulg"):
         aio.read(bad, format="ulog")
+
+
+def _combined_rows(s):
+    n = len(s.t_us)
+    z = np.zeros(n)
+    return {"timestamp": s.t_us, "gyro_rad": s.gyro, "gyro_integral_dt": np.full(n, 5000),
+            "accelerometer_timestamp_relative": z, "accelerometer_m_s2": s.accel,
+            "accelerometer_integral_dt": np.full(n, 5000), "accelerometer_clipping": z, "gyro_clipping": z,
+            "accel_calibration_count": z, "gyro_calibration_count": z}
+
+
+STATUS = [("uint64_t", "timestamp"), ("uint8_t", "arming_state")]
+
+
+def test_no_imu_data_lists_the_messages_the_log_holds(tmp_path):
+    s = make_samples(n=50)
+    path = tmp_path / "other.ulg"
+    write_ulog(path, [("vehicle_status", 0, STATUS, {"timestamp": s.t_us, "arming_state": np.ones(50)}),
+                      ("battery_status", 0, STATUS, {"timestamp": s.t_us, "arming_state": np.ones(50)}),
+                      ("battery_status", 1, STATUS, {"timestamp": s.t_us, "arming_state": np.ones(50)})])
+    with pytest.raises(InputError, match=r"no IMU data.*it holds: battery_status \(2 instances\), vehicle_status"):
+        aio.read(path)
+
+
+def test_combined_beside_a_gyro_only_stream_is_read_with_its_accel(tmp_path):
+    """sensor_combined (gyro + accel) and sensor_gyro without sensor_accel: reading sensor_gyro
+    would drop the accelerometer silently; the only complete stream set is taken and said so."""
+    s = make_samples(n=400)
+    path = tmp_path / "mixed.ulg"
+    write_ulog(path, [("sensor_combined", 0, COMBINED_FIELDS, _combined_rows(s)),
+                      ("sensor_gyro", 0, GYRO_FIELDS, plain_rows(s.t_us, 2 * s.gyro))])
+    rec = aio.read(path)
+    assert rec.meta["topic"] == "sensor_combined"
+    assert rec.channels == ("gx", "gy", "gz", "ax", "ay", "az")
+    assert_same(rec, csv_twin(s, tmp_path))
+    assert any("only stream set with both gyro and accel" in n and "sensor_gyro (gyro only)" in n
+               for n in rec.meta["notes"])
+    # the choice is still the user's
+    only = aio.read(path, topic="sensor_gyro")
+    assert only.channels == ("gx", "gy", "gz") and only.meta["topic"] == "sensor_gyro"
+
+
+def test_several_complete_stream_sets_are_refused_with_the_candidates(tmp_path):
+    s = make_samples(n=400)
+    path = tmp_path / "two.ulg"
+    write_ulog(path, [("sensor_combined", 0, COMBINED_FIELDS, _combined_rows(s)),
+                      ("sensor_gyro", 0, GYRO_FIELDS, plain_rows(s.t_us, s.gyro)),
+                      ("sensor_accel", 0, GYRO_FIELDS, plain_rows(s.t_us, s.accel))])
+    with pytest.raises(InputError) as e:
+        aio.read(path)
+    msg = str(e.value)
+    assert "several stream sets with gyro and accel" in msg
+    assert "sensor_gyro: gyro + accel: sensor_accel instance 0 (400 messages" in msg
+    assert "sensor_combined: gyro + accel: sensor_combined instance 0" in msg
+    assert "--topic NAME" in msg and "topic=NAME" in msg
+    assert aio.read(path, topic="sensor_combined").meta["topic"] == "sensor_combined"
+    # two incomplete sets (gyro only, accel only from another stream): refused too
+    other = tmp_path / "halves.ulg"
+    write_ulog(other, [("sensor_gyro", 0, GYRO_FIELDS, plain_rows(s.t_us, s.gyro)),
+                       ("sensor_accel_fifo", 0, FIFO_FIELDS, _fifo_rows(s.t_us, s.accel, 4, np.float32(4.79e-3), 5000.0)[0])])
+    with pytest.raises(InputError, match=r"several IMU streams, none with both gyro and accel: sensor_accel_fifo: accel only"):
+        aio.read(other)
+
+
+def test_instance_hint_names_the_cli_option(tmp_path):
+    s = make_samples(n=100)
+    path = tmp_path / "m.ulg"
+    write_ulog(path, [("sensor_gyro", 0, GYRO_FIELDS, plain_rows(s.t_us, s.gyro)),
+                      ("sensor_gyro", 1, GYRO_FIELDS, plain_rows(s.t_us, s.gyro, device=8))])
+    with pytest.raises(InputError, match=r"choose one with -O instance=N"):
+        aio.read(path)
