@@ -23,10 +23,12 @@ import logging
 import math
 import multiprocessing as mp
 import os
+import re
 import signal
 import socket
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy import select, update
@@ -141,7 +143,40 @@ def _finish(analysis_id: int, worker: str, **values) -> bool:
 
 
 def _error_line(e: BaseException) -> str:
-    return " ".join(str(e).split()) or type(e).__name__
+    return scrub(" ".join(str(e).split()) or type(e).__name__)
+
+
+def _roots() -> list[str]:
+    """The data directory as the pipeline may name it: resolved, and as configured (a symlink)."""
+    out = []
+    for p in (settings.data_dir.resolve(), Path(os.path.abspath(settings.data_dir))):
+        s = str(p).rstrip(os.sep)
+        if s and s != os.sep and s not in out:
+            out.append(s)
+    return sorted(out, key=len, reverse=True)
+
+
+def scrub(text: str) -> str:
+    """``text`` with the server's data directory taken out of every path in it: messages, errors and
+    results name a recording relative to the data directory (``runs/<id>/a.csv``), never by the
+    absolute path the worker read it from."""
+    if not isinstance(text, str) or not text:
+        return text
+    for root in _roots():
+        if root in text:
+            text = re.sub(re.escape(root) + r"(?:/+|(?![\w.-]))", lambda m: "" if m.group(0) != root else "DATA_DIR", text)
+    return text
+
+
+def _scrub_all(o: Any):
+    """Every string of a result, scrubbed (source, run_dir, check messages, ...)."""
+    if isinstance(o, str):
+        return scrub(o)
+    if isinstance(o, dict):
+        return {k: _scrub_all(v) for k, v in o.items()}
+    if isinstance(o, list):
+        return [_scrub_all(v) for v in o]
+    return o
 
 
 def execute_analysis(analysis_id: int) -> str:
@@ -167,12 +202,15 @@ def execute_analysis(analysis_id: int) -> str:
             if a is None or run is None:
                 raise ImunoiseError("the run of this analysis was deleted")
             path = settings.runs_dir / run.path
-            fmt, options = run.format, dict(a.options or {})
+            run_path, fmt, options = run.path, run.format, dict(a.options or {})
         if not path.exists():
             raise ImunoiseError(f"the recording of run {run.id} is missing from the data directory")
         pipeline = load("pipeline")
         beat.report(0.0, "analysing")
-        result = pipeline.analyze_path(str(path), fmt, progress=beat.report, **options)
+        result = pipeline.analyze_path(str(path), fmt, progress=lambda f, msg: beat.report(f, scrub(str(msg))), **options)
+        result = _scrub_all(json.loads(dump_result(result)))
+        if not result.get("source"):
+            result["source"] = f"runs/{run_path}"
         text = dump_result(result)
         report = None
         try:

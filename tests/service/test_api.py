@@ -311,6 +311,9 @@ def test_analysis_job(srv, c, analysis, run_id):
     assert res["schema"] == "imunoise.analysis/1" and set(res["channels"]) == {"gx", "gy", "gz", "ax", "ay", "az"}
     n = res["channels"]["gx"]["terms"]["N"]["value"]
     assert n == pytest.approx(3e-4, rel=0.1)
+    # the recording is named relative to the data directory, never by its path on the server
+    assert res["source"].startswith("runs/") and res["source"].endswith("/static.csv"), res["source"]
+    assert str(srv.data_dir.resolve()) not in json.dumps(analysis)
     listed = c.get("/api/v1/analyses", params={"run_id": run_id}).json()
     assert listed[0]["id"] == analysis["id"] and "result" not in listed[0]
 
@@ -392,6 +395,7 @@ def test_export_of_unfinished_analysis_is_409(srv, c):
     a = c.post("/api/v1/analyses", json={"run_id": r.json()["id"]}, headers=srv.auth).json()
     st = wait_analysis(c, a["id"])
     assert st["state"] == "failed" and st["error"]
+    assert str(srv.data_dir.resolve()) not in st["error"] + (st["message"] or "")
     r = c.get(f"/api/v1/analyses/{a['id']}/export")
     assert r.status_code == 409 and "failed" in r.json()["detail"]
 
@@ -427,6 +431,7 @@ def test_baseline_comparison(srv, c, analysis, tmp_path):
     run0 = c.get(f"/api/v1/analyses/{ids[0]}").json()["run_id"]
     head = c.get(f"/api/v1/analyses/{ids[0]}/export", params={"format": "px4"}).text
     assert f"# device: baseline-imu; run: {run0} (b11.csv)" in head, head[:600]
+    assert "# recording: runs/" in head and "/b11.csv" in head and str(srv.data_dir.resolve()) not in head, head[:600]
     # the baseline's run cannot be deleted from under it (its analysis would take the baseline along)
     base_run = c.get(f"/api/v1/analyses/{ids[0]}").json()["run_id"]
     r = c.delete(f"/api/v1/runs/{base_run}", headers=h)

@@ -209,3 +209,73 @@ except HTTPException as e:
     p = subprocess.run([sys.executable, "-c", code, str(tmp_path / "tmp")], capture_output=True, text=True, timeout=60)
     assert p.stdout.startswith("507 cannot store the upload"), p.stdout + p.stderr
     assert list((tmp_path / "tmp").iterdir()) == []
+
+
+def test_analysis_job_names_no_server_path(tmp_path, csv_small):
+    """A job's progress messages, its error and the stored result's source name the recording
+    relative to the data directory (runs/<id>/a.csv), never by its absolute path on the server."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from tests.service.conftest import has_pipeline
+
+    if not has_pipeline():
+        pytest.skip("analysis.pipeline not installed yet")
+    code = r"""
+import json, shutil, sys
+from service import db, jobs
+from service.config import settings
+from service.models import Analysis, Run
+
+db.upgrade()
+msgs = []
+report = jobs._Beat.report
+jobs._Beat.report = lambda self, f, m="": (msgs.append(m), report(self, f, m))[1]
+ids = []
+for name, src in (("a.csv", sys.argv[1]), ("tiny.csv", None)):
+    d = settings.runs_dir / name.split(".")[0]
+    d.mkdir(parents=True)
+    if src:
+        shutil.copy(src, d / name)
+    else:
+        (d / name).write_text("t,gx,gy,gz,ax,ay,az\n0,1,2,3,4,5,6\n0.01,x,y,z,a,b,c\n")  # the reader names the file
+    with db.session_scope() as s:
+        r = Run(kind="upload", state="done", path=f"{d.name}/{name}", filename=name, format="csv")
+        s.add(r)
+        s.flush()
+        a = Analysis(run_id=r.id, state="queued", progress=0.0, options={}, message="queued")
+        s.add(a)
+        s.flush()
+        ids.append(a.id)
+states = [jobs.execute_analysis(i) for i in ids]
+with db.session_scope() as s:
+    rows = [s.get(Analysis, i) for i in ids]
+    out = {"states": states, "msgs": msgs, "errors": [a.error for a in rows], "result": rows[0].result}
+print(json.dumps(out))
+"""
+    data = tmp_path / "data"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IMUNOISE_")}
+    env.update(IMUNOISE_DATA_DIR=str(data), IMUNOISE_JOB_HEARTBEAT_S="0.2")
+    p = subprocess.run([sys.executable, "-c", code, str(csv_small)], capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["states"] == ["done", "failed"], out["errors"]
+    root = str(data.resolve())
+    assert "reading runs/a/a.csv" in out["msgs"], out["msgs"][:5]
+    assert not [m for m in out["msgs"] if root in m]
+    assert out["errors"][1] and root not in out["errors"][1] and "runs/tiny/tiny.csv" in out["errors"][1], out["errors"]
+    assert root not in out["result"]
+    assert json.loads(out["result"])["source"] == "runs/a/a.csv"
+
+
+def test_scrub_takes_the_data_dir_out_of_paths(monkeypatch, tmp_path):
+    from service import jobs
+
+    monkeypatch.setattr(jobs.settings, "data_dir", tmp_path / "data")
+    root = str((tmp_path / "data").resolve())
+    assert jobs.scrub(f"reading {root}/runs/x/a.csv") == "reading runs/x/a.csv"
+    assert jobs.scrub(f"[Errno 2] No such file: '{root}//runs/x'") == "[Errno 2] No such file: 'runs/x'"
+    assert jobs.scrub(f"cannot write {root}") == "cannot write DATA_DIR"
+    assert jobs.scrub(f"{root}2/other") == f"{root}2/other"  # another directory that only starts alike
