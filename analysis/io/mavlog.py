@@ -24,11 +24,14 @@ Options
 instance : int, optional
     Which IMU (DataFlash ``I`` or IMU/IMU2/IMU3; tlog ``HIGHRES_IMU.id`` or SCALED_IMU/2/3).
 message : str, optional
-    tlog: ``HIGHRES_IMU``, ``SCALED_IMU``, ``SCALED_IMU2``, ``SCALED_IMU3`` or ``RAW_IMU``.
+    tlog: ``HIGHRES_IMU``, ``SCALED_IMU``, ``SCALED_IMU2``, ``SCALED_IMU3`` or ``RAW_IMU``;
+    DataFlash: ``IMU``, ``IMU2`` or ``IMU3`` (the message name; IMU2/IMU3 are older logs' further IMUs).
 system : int, optional
     tlog: MAVLink system id, when several vehicles are in one log.
 
-With several IMU streams and no choice an :class:`~analysis.errors.InputError` lists them. Axes
+With several IMU streams and no choice an :class:`~analysis.errors.InputError` lists them and
+says how to choose, in the command line's spelling: ``imunoise analyze LOG --topic NAME`` sets
+``message``, ``-O instance=N`` and ``-O system=N`` the others. Axes
 are the autopilot's body frame (x forward, y right, z down). Times are seconds relative to the
 first sample (``meta["t0_us"]``).
 """
@@ -46,6 +49,11 @@ from analysis.si import ACCEL_UNITS, GYRO_UNITS  # SCALED_IMU's mG and mrad/s
 from analysis.types import CHANNELS, Recording
 
 DF_HEAD = b"\xa3\x95"
+DF_TYPES = ("IMU", "IMU2", "IMU3")
+#: the options as the errors name them (``imunoise analyze --topic`` maps to ``message``)
+HOW = {"message": "--topic NAME (reader option message=NAME)",
+       "instance": "-O instance=N (reader option instance=N)",
+       "system": "-O system=N (reader option system=N)"}
 IMU_FIELDS = ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")
 TLOG_TYPES = ("HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
 
@@ -117,12 +125,15 @@ def _dtype(fmt) -> np.dtype:
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": off})
 
 
-def read_dataflash(path, *, instance: int | None = None, progress=None, **_ignored) -> Recording:
+def read_dataflash(path, *, instance: int | None = None, message: str | None = None, progress=None,
+                   **_ignored) -> Recording:
     from pymavlink import DFReader
 
     p = Path(path)
     if not sniff_dataflash(p):
         raise InputError(p, "not an ArduPilot DataFlash log (no FMT header)")
+    if message is not None and message not in DF_TYPES:
+        raise InputError(p, f"message must be one of {', '.join(DF_TYPES)} (DataFlash IMU messages), not {message!r}")
     if progress:
         progress(0.0, "indexing DataFlash log")
     class _Index(DFReader.DFReader_binary):
@@ -139,7 +150,7 @@ def read_dataflash(path, *, instance: int | None = None, progress=None, **_ignor
         streams = {}  # (name, instance) -> structured array
         buf = np.frombuffer(dfr.data_map, dtype=np.uint8)
         for mtype, fmt in dfr.formats.items():
-            if not re.fullmatch(r"IMU[23]?", fmt.name or ""):
+            if not re.fullmatch(r"IMU[23]?", fmt.name or "") or (message is not None and fmt.name != message):
                 continue
             offs = np.asarray(dfr.offsets[mtype], dtype=np.int64)
             if not len(offs):
@@ -160,7 +171,8 @@ def read_dataflash(path, *, instance: int | None = None, progress=None, **_ignor
                 raise InputError(p, f"{fmt.name}: unexpected scaled format for {', '.join(bad)}")
         if not streams:
             names = sorted({f.name for t, f in dfr.formats.items() if dfr.counts[t]})
-            raise InputError(p, f"no IMU messages; the log has: {', '.join(names) or 'nothing'}")
+            what = f"no {message} messages" if message is not None else "no IMU messages"
+            raise InputError(p, f"{what}; the log has: {', '.join(names) or 'nothing'}")
         by_inst = {}
         for (name, i), rec in streams.items():
             by_inst.setdefault(i, []).append((name, rec))
@@ -177,7 +189,7 @@ def read_dataflash(path, *, instance: int | None = None, progress=None, **_ignor
 
         if instance is None:
             if len(by_inst) > 1:
-                raise InputError(p, f"several IMUs: {describe()}; choose one with the reader option instance=N")
+                raise InputError(p, f"several IMUs: {describe()}; choose one with {HOW['instance']}")
             instance = next(iter(by_inst))
         instance = int(instance)
         if instance not in by_inst:
@@ -311,8 +323,8 @@ def read_tlog(path, *, message: str | None = None, instance: int | None = None, 
         raise InputError(p, f"no IMU messages matching the choice; IMU streams: {describe(groups)}; "
                             f"message types in the log: {other}")
     if len(cands) > 1:
-        raise InputError(p, f"several IMU streams: {describe(cands)}; choose with the reader options "
-                            "message=, instance=, system=")
+        raise InputError(p, f"several IMU streams: {describe(cands)}; choose with {HOW['message']}, "
+                            f"{HOW['instance']} or {HOW['system']}")
     (typ, sysid, compid, inst), rows = next(iter(cands.items()))
     a = np.asarray(rows, dtype=np.float64)
     t_us = np.asarray([r[0] for r in rows], dtype=np.int64)

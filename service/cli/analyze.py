@@ -29,7 +29,9 @@ def register(sub) -> None:
     p.add_argument("--trim-warmup", action="store_true", help="drop a detected warm-up transient at the start")
     p.add_argument("--channels", help="comma-separated channels to analyse, e.g. gx,gy,gz (default all)")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar")
-    p.add_argument("--topic", help="IMU topic of a ROS bag or MCAP file, or message/topic of a flight log")
+    p.add_argument("--topic", metavar="NAME",
+                   help="the IMU stream to read: the topic of a ROS bag or MCAP file or a PX4 ULog "
+                        "(e.g. sensor_combined), the message of a MAVLink tlog or DataFlash log (e.g. SCALED_IMU2)")
     p.add_argument("--option", "-O", action="append", default=[], metavar="KEY=VALUE",
                    help="reader option, repeatable (e.g. -O gyro_unit=deg/s -O accel_unit=g for generic-csv, "
                         "-O instance=1 for a flight log)")
@@ -45,11 +47,31 @@ RESERVED = {
 }
 
 
-def _reader_options(args) -> dict:
+#: the reader option ``--topic`` sets, per format (the others take ``topic`` when they take one)
+TOPIC_OPTION = {"tlog": "message", "dataflash": "message", "ulog": "topic", "rosbag": "topic"}
+
+
+def _topic_option(fmt: str) -> str:
+    """The name of the reader option ``--topic`` stands for with format ``fmt``; ValueError
+    when that reader has no stream to choose."""
+    from analysis.io import reader_options
+
+    takes = reader_options(fmt)
+    name = TOPIC_OPTION.get(fmt) or next((k for k in ("topic", "message") if k in takes), None)
+    if name is None or name not in takes:
+        raise ValueError(f"--topic: the {fmt} reader has no topic or message to choose "
+                         f"({'it takes: -O ' + ', -O '.join(takes) if takes else 'it takes no options'})")
+    return name
+
+
+def _reader_options(args, fmt: str | None = None) -> dict:
     """``--topic`` and ``-O KEY=VALUE`` as keyword arguments of the reader (numbers parsed).
 
-    Raises ``ValueError`` (one line for the user) for an item without ``=`` and for a key of
-    :data:`RESERVED`.
+    ``--topic`` becomes the option of the reader of ``fmt`` that chooses the stream
+    (:data:`TOPIC_OPTION`: ``message`` for tlog and DataFlash, ``topic`` for ULog and ROS bags);
+    without ``fmt`` it stays ``topic``. Raises ``ValueError`` (one line for the user) for an item
+    without ``=``, for a key of :data:`RESERVED`, for ``--topic`` with a reader that has no
+    stream choice, and for ``--topic`` together with ``-O`` of the same option.
     """
     opts = {}
     for item in args.option:
@@ -68,7 +90,10 @@ def _reader_options(args) -> dict:
                 pass
         opts[name] = v
     if args.topic:
-        opts["topic"] = args.topic
+        name = "topic" if fmt is None else _topic_option(fmt)
+        if name in opts and opts[name] != args.topic:
+            raise ValueError(f"--topic {args.topic} and -O {name}={opts[name]} say two things; give one")
+        opts[name] = args.topic
     return opts
 
 
@@ -125,6 +150,10 @@ def run(args) -> int:
     read_options = _reader_options(args)  # a bad -O fails before any work
     if not os.path.exists(args.file):
         raise InputError(args.file, "no such file or directory")
+    if args.topic:  # --topic is the option of this format's reader that chooses the stream
+        from analysis.io import detect
+
+        read_options = _reader_options(args, args.format or detect(args.file))
     cb, bar = _progress_bar(args)
     try:
         doc = analyze_path(args.file, args.format, progress=cb, calibration=args.calibration,
