@@ -6,14 +6,17 @@ Shape (every number SI: m/s^2, rad/s, degC; scale and misalignment dimensionless
      "model": "full" | "simplified",
      "convention": "measured = (I + diag(scale) + misalignment) * true + bias ...",
      "accel": {"bias": [3], "scale": [3], "misalignment": [[3x3]],
-               "misalignment_form": "skew" | "triangular" | "full",
+               "misalignment_form": "skew" | "triangular" | "full" | "none",
                "temperature": {...} | null, "sigma": {...}, ...},
      "gyro":  {... the same, plus "g_sensitivity": [[3x3]]},
      "fit":   {"poses": n, "residual_rms": {...}, "static_intervals": [...], ...}}
 
-``misalignment_form`` ``"full"`` (all six off-diagonal entries) is an addition to the two forms
-``"skew"`` (seed Eq. 9) and ``"triangular"`` (non-orthogonality only) named in issue #7: it is what
-known poses determine, and what the gyro triad has relative to the accelerometer frame.
+``misalignment_form`` (:data:`analysis.calibration.model.FORM_MEANING`): ``"skew"`` (seed Eq. 9,
+``M = -M^T``) and ``"triangular"`` (lower triangular, non-orthogonality only) are the two forms named
+in issue #7; the writer also produces ``"full"`` (all six off-diagonal entries: what known poses
+determine, and the gyro triad relative to the accelerometer frame, the default of both) and
+``"none"`` (``M = 0``, not estimated: ``--gyro-misalignment none`` and both sensors of the simplified
+model). :func:`validate` accepts these four and checks that ``misalignment`` is of its form.
 
 Correction (:func:`apply`), seed Eq. 15-16::
 
@@ -33,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.calibration._common import has_sensor
-from analysis.calibration.model import FORMS
+from analysis.calibration.model import FORM_MEANING, FORMS, form_mismatch
 from analysis.calibration.temperature import temperature_offset
 from analysis.errors import InputError
 from analysis.types import ACCEL_CHANNELS, GYRO_CHANNELS, Recording
@@ -70,7 +73,7 @@ def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motio
         "bias": _l(acc.bias),
         "scale": _l(acc.scale),
         "misalignment": _l(acc.misalignment),
-        "misalignment_form": acc.form,
+        "misalignment_form": "none" if simplified else acc.form,
         "temperature": tm_a,
         "sigma": {
             "bias": _l(acc.sigma_bias),
@@ -90,7 +93,7 @@ def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motio
         scale, mis, form = mf.scale, mf.misalignment, mf.form
         s_scale, s_mis = mf.sigma_scale, mf.sigma_misalignment
     else:
-        scale, mis, form = np.zeros(3), np.zeros((3, 3)), "skew"
+        scale, mis, form = np.zeros(3), np.zeros((3, 3)), "none"
         s_scale, s_mis = np.zeros(3), np.zeros((3, 3))
     gyro = {
         "bias": _l(gb.bias),
@@ -185,7 +188,7 @@ def _distinct(statics) -> int:
 def identity(model: str = "full") -> dict:
     """A calibration that changes nothing (for tests and as a template)."""
     z3, z33 = [0.0] * 3, [[0.0] * 3 for _ in range(3)]
-    sens = {"bias": z3, "scale": z3, "misalignment": z33, "misalignment_form": "skew", "temperature": None,
+    sens = {"bias": z3, "scale": z3, "misalignment": z33, "misalignment_form": "none", "temperature": None,
             "sigma": {"bias": z3, "scale": z3, "misalignment": z33}}
     gyro = dict(sens, g_sensitivity=z33, sigma=dict(sens["sigma"], g_sensitivity=z33))
     return {"schema": SCHEMA, "model": model, "convention": CONVENTION, "accel": dict(sens), "gyro": gyro,
@@ -243,8 +246,15 @@ def validate(cal: dict) -> dict:
         M = _arr(s, "misalignment", (3, 3), sensor)
         if np.any(np.diag(M) != 0):
             raise ValueError(f"{sensor}.misalignment: the diagonal must be zero (it is the scale)")
-        if s.get("misalignment_form") not in FORMS:
-            raise ValueError(f"{sensor}.misalignment_form must be one of skew, triangular, full")
+        form = s.get("misalignment_form")
+        if form not in FORMS:
+            raise ValueError(
+                f"{sensor}.misalignment_form must be one of "
+                + ", ".join(f"{f!r} ({FORM_MEANING[f]})" for f in FORMS) + f"; got {form!r}"
+            )
+        why = form_mismatch(M, form)
+        if why:
+            raise ValueError(f"{sensor}.misalignment is {why} but misalignment_form is {form!r}")
         T = np.eye(3) + np.diag(s["scale"]) + M
         if abs(np.linalg.det(T)) < 1e-6:
             raise ValueError(f"{sensor}: I + diag(scale) + misalignment is singular")

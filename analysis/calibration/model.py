@@ -18,7 +18,12 @@ Misalignment forms (``misalignment_form``):
   parameters). Every ``I + S + M`` equals such a lower-triangular matrix times a rotation (LQ
   decomposition), so this is what is left when the rotation cannot be observed (unknown poses);
 - ``"full"``: all six off-diagonal entries (non-orthogonality plus rotation, known poses, and the
-  gyro triad relative to the accelerometer frame).
+  gyro triad relative to the accelerometer frame);
+- ``"none"``: no misalignment estimated, ``M = 0`` (``--gyro-misalignment none``, and both sensors of
+  the simplified model, Eq. 13-14).
+
+``"skew"`` and ``"triangular"`` are the two forms issue #7's schema names; ``"full"`` and ``"none"``
+are what the writer also produces (known poses determine the full ``M_a``; the gyro's default).
 """
 
 from __future__ import annotations
@@ -27,9 +32,17 @@ import numpy as np
 
 from analysis.calibration._common import AXES
 
-__all__ = ["FORMS", "mis_basis", "mis_names", "build_T", "lq_split"]
+__all__ = ["FORMS", "FORM_MEANING", "mis_basis", "mis_names", "build_T", "lq_split", "form_mismatch"]
 
 FORMS = ("full", "skew", "triangular", "none")
+
+#: what each ``misalignment_form`` means, as the validator and the docs say it
+FORM_MEANING = {
+    "full": "any off-diagonal M (non-orthogonality and rotation)",
+    "skew": "seed Eq. 9, M = -M^T (a small rotation)",
+    "triangular": "M lower triangular (non-orthogonality only)",
+    "none": "M = 0 (not estimated)",
+}
 
 _OFF = [(0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1)]
 
@@ -88,3 +101,20 @@ def lq_split(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if np.linalg.det(Q) < 0:  # T with a reflection: cannot be a calibration, keep it visible
         pass
     return L, Q
+
+
+def form_mismatch(M: np.ndarray, form: str, atol: float = 1e-12) -> str | None:
+    """Why the 3x3 misalignment ``M`` is not of ``form`` (None when it is)."""
+    M = np.asarray(M, dtype=float)
+    if form == "full":
+        return None
+    if form == "skew":
+        worst = float(np.max(np.abs(M + M.T)))
+        return None if worst <= atol else f"not skew-symmetric (|M + M^T| up to {worst:.3g})"
+    if form == "triangular":
+        worst = float(np.max(np.abs(np.triu(M, 1))))
+        return None if worst <= atol else f"not lower triangular (entries above the diagonal up to {worst:.3g})"
+    if form == "none":
+        worst = float(np.max(np.abs(M)))
+        return None if worst <= atol else f"not zero (entries up to {worst:.3g})"
+    raise ValueError(f"misalignment form must be one of {', '.join(FORMS)}, got {form!r}")

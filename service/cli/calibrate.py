@@ -51,8 +51,10 @@ def register(sub) -> None:
     f.add_argument("--model", choices=("full", "simplified"), default="full",
                    help="full: Eq. 11-12; simplified: biases only, Eq. 13-14 (default full)")
     f.add_argument("--misalignment", choices=("full", "skew"), default=None,
-                   help="form of M_a with known poses (default full; skew is Eq. 9)")
-    f.add_argument("--gyro-misalignment", choices=("full", "skew", "none"), default="full", help="form of M_g (default full)")
+                   help="form of M_a with known poses: full, all six off-diagonal entries (the default), or skew, "
+                        "Eq. 9's small rotation; unknown poses always give triangular (non-orthogonality only)")
+    f.add_argument("--gyro-misalignment", choices=("full", "skew", "none"), default="full",
+                   help="form of M_g relative to the accelerometer frame: full (default), skew (Eq. 9) or none (M_g = 0)")
     f.add_argument("--no-g-sensitivity", action="store_true", help="do not fit G_g")
     f.add_argument("--rotations", metavar="FILE", help="known rates of constant-rate segments and/or known rotation angles (JSON)")
     f.add_argument("--no-gravity-rotations", action="store_true",

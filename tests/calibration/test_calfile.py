@@ -13,6 +13,10 @@ from analysis.types import Recording
 
 from .conftest import make_model
 
+#: every misalignment_form the writer produces: the issue's "skew" and "triangular", and "full" (known
+#: poses' M_a, the gyro's default) and "none" (M = 0: --gyro-misalignment none, the simplified model)
+WRITER_FORMS = ("skew", "triangular", "full", "none")
+
 
 @pytest.fixture(scope="module")
 def fitted():
@@ -32,7 +36,7 @@ def test_shape_is_the_issue_contract(fitted):
         s = cal[sensor]
         assert np.shape(s["bias"]) == (3,) and np.shape(s["scale"]) == (3,)
         assert np.shape(s["misalignment"]) == (3, 3)
-        assert s["misalignment_form"] in ("skew", "triangular", "full")
+        assert s["misalignment_form"] in WRITER_FORMS
         assert s["temperature"] is None
         assert np.shape(s["sigma"]["bias"]) == (3,) and np.shape(s["sigma"]["misalignment"]) == (3, 3)
     assert np.shape(cal["gyro"]["g_sensitivity"]) == (3, 3)
@@ -134,3 +138,52 @@ def test_missing_temperature_and_accelerometer_are_warned(fitted):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         C.apply(rec, fitted[2])  # nothing to warn about
+
+
+def test_every_misalignment_form_the_writer_produces_is_validated_and_documented(fitted):
+    from pathlib import Path
+
+    from analysis.calibration.model import FORMS
+
+    assert set(FORMS) == set(WRITER_FORMS)
+    rng = np.random.default_rng(4)
+    skew = np.array([[0, 0.002, -0.003], [-0.002, 0, 0.001], [0.003, -0.001, 0]])
+    m = make_model(noise=False, accel={"M": skew}, gyro={"M": -skew})  # of every form but triangular and none
+    tumble = motion_recording(pose_sequence(TUMBLE_FACES, rest_s=2.5, move_s=1.5, rng=rng), 100.0, m, seed=rng)
+    written = {("accel", fitted[2]["accel"]["misalignment_form"]), ("gyro", fitted[2]["gyro"]["misalignment_form"])}
+    for kw in (dict(), dict(misalignment="skew", gyro_misalignment="skew"), dict(gyro_misalignment="none"),
+               dict(model="simplified")):
+        cal = C.fit(tumble, poses=TUMBLE_FACES, **kw)
+        C.validate(json.loads(json.dumps(cal)))
+        for sensor in ("accel", "gyro"):
+            written.add((sensor, cal[sensor]["misalignment_form"]))
+            if kw.get("model") == "simplified":
+                assert cal[sensor]["misalignment_form"] == "none" and not np.any(cal[sensor]["misalignment"])
+    assert {f for _, f in written} == set(WRITER_FORMS), written
+    assert ("gyro", "none") in written and ("accel", "full") in written and ("accel", "triangular") in written
+    # the validator's refusal names every form the writer can produce
+    bad = json.loads(json.dumps(fitted[2]))
+    bad["gyro"]["misalignment_form"] = "wobbly"
+    with pytest.raises(ValueError) as e:
+        C.validate(bad)
+    for f in WRITER_FORMS:
+        assert repr(f) in str(e.value), str(e.value)
+    # docs/calibration.md has a row for each and says which two are the issue's
+    doc = (Path(__file__).parents[2] / "docs" / "calibration.md").read_text()
+    for f in WRITER_FORMS:
+        assert f"| `{f}` |" in doc, f
+    assert "`skew` and `triangular` are the two forms the issue" in doc
+
+
+@pytest.mark.parametrize("form, M, msg", [
+    ("skew", [[0, 1e-3, 0], [1e-3, 0, 0], [0, 0, 0]], "not skew-symmetric"),
+    ("triangular", [[0, 1e-3, 0], [0, 0, 0], [0, 0, 0]], "not lower triangular"),
+    ("none", [[0, 0, 0], [2e-3, 0, 0], [0, 0, 0]], "not zero"),
+])
+def test_misalignment_must_be_of_its_form(form, M, msg):
+    cal = C.identity()
+    cal["gyro"].update(misalignment=M, misalignment_form=form)
+    with pytest.raises(ValueError, match=f"gyro.misalignment is {msg}.*misalignment_form is '{form}'"):
+        C.validate(cal)
+    cal["gyro"]["misalignment_form"] = "full"
+    C.validate(cal)
