@@ -21,6 +21,7 @@ from sqlalchemy import select
 from service import db
 from service.config import settings
 from service.engine import load
+from service.jobs import scrub
 from service.models import Analysis, Device, Run, ScheduleRun, utcnow
 
 log = logging.getLogger("imunoise.recording")
@@ -28,6 +29,53 @@ log = logging.getLogger("imunoise.recording")
 
 class Busy(ValueError):
     """The device is already recording (HTTP 409)."""
+
+
+def _events(run_dir) -> list[dict]:
+    """The run's events.jsonl (connected, port_unavailable, disconnected, ...), best effort."""
+    out = []
+    try:
+        with open(run_dir / "events.jsonl", encoding="utf-8") as f:
+            for line in f:
+                try:
+                    out.append(json.loads(line))
+                except ValueError:
+                    pass
+    except OSError:
+        pass
+    return out
+
+
+def no_samples(dev: Device | None, counters: dict | None, st: dict, run_dir) -> str:
+    """Why a recording ended without a sample, from what the recorder saw of the device: the port
+    absent the whole run, present but never opened, open but silent, or bytes but no valid frame."""
+    import os
+
+    c = counters or st.get("counters") or {}
+    port = dev.port if dev is not None else st.get("port") or "?"
+    who = f"device {dev.id} ({dev.name})" if dev is not None else "the device"
+    events = _events(run_dir)
+    connected = bool(st.get("ever_connected")) or any(e.get("event") == "connected" for e in events)
+    if not connected:
+        why = next((" ".join(str(e.get("error") or "").split()) for e in reversed(events)
+                    if e.get("event") == "port_unavailable" and e.get("error")), "")
+        if not os.path.exists(port) and (not why or "No such file" in why or "could not open port" in why):
+            return (f"no samples: port {port} of {who} was absent the whole run; the recorder kept trying to open "
+                    f"it (connect the device, or correct the device's port)")
+        return f"no samples: port {port} of {who} could not be opened during the run" + (f": {why[:200]}" if why else "")
+    nbytes, frames = int(c.get("bytes") or 0), int(c.get("frames_ok") or 0)
+    proto = (dev.protocol if dev is not None else st.get("protocol")) or "the protocol's"
+    if nbytes == 0:
+        baud = f" at {dev.baud} Bd" if dev is not None and dev.baud else ""
+        return (f"no samples: port {port} of {who} was open{baud} but the device sent nothing "
+                f"(is it powered and streaming? {int(c.get('disconnects') or 0)} disconnect(s))")
+    if frames == 0:
+        return (f"no samples: {who} sent {nbytes} bytes on port {port} but no valid {proto} frame "
+                f"({int(c.get('checksum_errors') or 0)} checksum errors, {int(c.get('parse_errors') or 0)} parse errors, "
+                f"{int(c.get('resyncs') or 0)} resyncs): check the device's protocol and baud rate")
+    hint = ("; without the device's rate_hz the recorder holds back a connection's first second: record longer "
+            "or set rate_hz") if dev is not None and not dev.rate_hz else ""
+    return f"no samples: {who} sent {frames} valid {proto} frame(s) on port {port} but none was recorded{hint}"
 
 
 def device_config(acq, dev: Device):
@@ -140,8 +188,16 @@ class Recordings:
     # -- end of a recording --------------------------------------------------------------------
     def _watch(self, run_id: int, rec, options: dict) -> None:
         error = None
+        ever_connected = False  # the recorder reconnects by itself: did it get the port at all?
         try:
-            rec.wait()
+            while True:
+                ended = rec.wait(0.5)
+                try:
+                    ever_connected = ever_connected or bool(rec.status().get("connected"))
+                except Exception:
+                    pass
+                if ended:
+                    break
             error = getattr(rec, "error", None)
         except Exception as e:
             error = " ".join(str(e).split()) or type(e).__name__
@@ -149,6 +205,7 @@ class Recordings:
             st = dict(rec.status())
         except Exception:
             st = {}
+        st["ever_connected"] = ever_connected or bool(st.get("connected"))
         with self.lock:
             self.active.pop(run_id, None)
             stopping = self.stopping
@@ -172,12 +229,18 @@ class Recordings:
                     pass
             run.counters = counters
             run.size_bytes = sum(p.stat().st_size for p in run_dir.rglob("*") if p.is_file()) if run_dir.exists() else 0
+            written = (counters or {}).get("samples_written")
             try:
                 meta = describe(run_dir, "rundir")
                 run.samples, run.rate_hz, run.duration_s, run.channels = (
                     meta["samples"], meta["rate_hz"], meta["duration_s"], meta["channels"])
+                if not meta["samples"]:
+                    error = error or no_samples(run.device, counters, st, run_dir)
             except Exception as e:
-                error = error or f"the recording cannot be read: {' '.join(str(e).split())}"
+                if not written:  # nothing reached the disk: say why, from the device's side
+                    error = error or no_samples(run.device, counters, st, run_dir)
+                else:
+                    error = error or f"the recording cannot be read: {scrub(' '.join(str(e).split()))}"
             run.state = "failed" if error else "done"
             run.error = error
             if stopping and not error:

@@ -71,6 +71,11 @@ class DeviceUpdate(BaseModel):
 class DeviceStatus(BaseModel):
     connected: bool = Field(description="Port present (and, while recording, the device talking).")
     recording: bool
+    port_present: bool = Field(True, description="The port's path exists now (a device unplugged: false).")
+    state: str | None = Field(
+        None, description="While recording, the recorder's state: connecting (the port absent or not yet opened; it "
+                          "keeps trying), recording, reconnecting.")
+    message: str | None = Field(None, description="What is wrong with the port, in one line, if anything.")
     run_id: int | None = None
     rate_hz: float | None = None
     counters: dict[str, Any] | None = None

@@ -4,6 +4,7 @@ the history says what ran; the schedule survives a restart of the service and fi
 from __future__ import annotations
 
 import os
+import uuid
 
 import pytest
 from sqlalchemy import create_engine, text
@@ -113,3 +114,48 @@ def test_run_start_and_stop_on_a_device(srv):
         assert run["state"] == "done" and run["samples"] > 0 and run["stopped_at"]
         assert c.post(f"/api/v1/runs/{run['id']}/stop", headers=h).status_code == 409
         assert c.get(f"/api/v1/devices/{dev['id']}").json()["status"]["recording"] is False
+
+
+def test_recording_from_an_absent_port_says_so(srv):
+    """A device whose port does not exist: recording starts (the recorder reconnects when the port
+    appears), the live status says the port is absent while it waits, and a run that ends without
+    a sample says why, naming the device and its port, never a path of the server's data directory;
+    the same for a schedule's firing."""
+    with srv.client() as c:
+        h = srv.auth
+        port = f"/dev/ttyIMUNOISE-absent-{uuid.uuid4().hex[:8]}"
+        dev = c.post("/api/v1/devices", json={"name": f"absent-{port[-8:]}", "port": port, "protocol": "xsens",
+                                              "rate_hz": 100}, headers=h)
+        assert dev.status_code == 201, dev.text
+        dev = dev.json()
+        r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 1.5}, headers=h)
+        assert r.status_code == 201 and r.json()["state"] == "recording", r.text
+        run = r.json()
+        st = c.get(f"/api/v1/devices/{dev['id']}").json()["status"]
+        assert st["recording"] and st["run_id"] == run["id"], st
+        assert st["connected"] is False and st["port_present"] is False and st["state"] in ("connecting", "reconnecting")
+        assert port in st["message"] and "absent" in st["message"]
+        live = c.get(f"/api/v1/devices/{dev['id']}/live").json()
+        assert live["recording"] and live["port_present"] is False and port in live["message"]
+        wait_for(lambda: c.get(f"/api/v1/runs/{run['id']}").json()["state"] != "recording", 20, 0.2, "the run to end")
+        run = c.get(f"/api/v1/runs/{run['id']}").json()
+        assert run["state"] == "failed", run
+        err = run["error"]
+        assert err.startswith("no samples: ") and f"port {port}" in err and "absent the whole run" in err, err
+        assert f"device {dev['id']}" in err and str(srv.data_dir.resolve()) not in err and "/runs/" not in err, err
+
+        sch = c.post("/api/v1/schedules", json={"name": f"absent {port[-8:]}", "device_id": dev["id"], "at": "03:00",
+                                                "duration_s": 1, "analyse": True}, headers=h)
+        assert sch.status_code == 201, sch.text
+        sid = sch.json()["id"]
+        assert c.post(f"/api/v1/schedules/{sid}/run", headers=h).status_code == 202
+
+        def ended():
+            hist = c.get(f"/api/v1/schedules/{sid}/history").json()
+            return hist[0] if hist and hist[0]["state"] in ("done", "failed") else None
+
+        fired = wait_for(ended, 30, 0.3, "the firing to end")
+        assert fired["state"] == "failed" and fired["analysis_id"] is None, fired
+        assert f"port {port}" in fired["error"] and "absent the whole run" in fired["error"], fired
+        assert str(srv.data_dir.resolve()) not in fired["error"]
+        assert c.delete(f"/api/v1/schedules/{sid}", headers=h).status_code == 204

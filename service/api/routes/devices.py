@@ -22,12 +22,24 @@ def status_of(dev: Device) -> DeviceStatus:
     from service.runtime import runtime
 
     st = runtime.recordings.status(dev.id) if runtime is not None else None
+    present = os.path.exists(dev.port)
     if st is None:
-        return DeviceStatus(connected=os.path.exists(dev.port), recording=False)
+        return DeviceStatus(connected=present, recording=False, port_present=present,
+                            message=None if present else f"port {dev.port} is absent")
     temp = st.get("temperature")
-    return DeviceStatus(connected=bool(st.get("connected")), recording=True, run_id=st.get("run_id"),
+    return DeviceStatus(connected=bool(st.get("connected")), recording=True, port_present=present,
+                        state=st.get("state"), message=port_message(dev.port, present, st), run_id=st.get("run_id"),
                         rate_hz=st.get("rate_hz"), counters=st.get("counters"),
                         temperature=temp if isinstance(temp, (int, float)) else None)
+
+
+def port_message(port: str, present: bool, st: dict) -> str | None:
+    """While recording: the port's trouble in one line (the recorder keeps trying to open it)."""
+    if st.get("connected"):
+        return None
+    if not present:
+        return f"port {port} is absent; recording starts when it appears"
+    return f"port {port} is not open yet ({st.get('state') or 'connecting'})"
 
 
 def check_protocol(protocol: str | None) -> None:

@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field
 
 from service.api.deps import PathId, ReadAccess, SessionDep
 from service.api.routes._util import get_or_404
+from service.api.routes.devices import port_message
 from service.engine import NotAvailable, io_formats, load
 from service.models import Device, Run
 from service.schemas import Error
@@ -127,8 +128,11 @@ class LiveOut(BaseModel):
     device_id: int
     connected: bool
     recording: bool
+    port_present: bool = Field(True, description="The port's path exists now.")
+    message: str | None = Field(None, description="What is wrong with the port, in one line, if anything.")
     run_id: int | None = None
-    state: str | None = Field(None, description="The recorder's state while recording.")
+    state: str | None = Field(None, description="The recorder's state while recording (connecting: the port absent or "
+                                                "not yet opened).")
     elapsed_s: float | None = Field(None, description="Time recorded so far.")
     requested_duration_s: float | None = Field(None, description="How long the run was asked to record.")
     rate_hz: float | None = None
@@ -155,9 +159,11 @@ def device_live(device_id: PathId, session: SessionDep,
     dev = get_or_404(session, Device, device_id, "device")
     live_history.ensure_running()
     st = runtime.recordings.status(dev.id) if runtime is not None else None
+    present = os.path.exists(dev.port)
     if st is None:
         empty = LiveHistoryOut(t=[], rate_hz=[], temperature=[], channels={c: [] for c in CHANNELS})
-        return LiveOut(device_id=dev.id, connected=os.path.exists(dev.port), recording=False,
+        return LiveOut(device_id=dev.id, connected=present, recording=False, port_present=present,
+                       message=None if present else f"port {dev.port} is absent",
                        window_s=window_s, period_s=live_history.period_s, history=empty, last={})
     run_id = st.get("run_id")
     pts = live_history.history(dev.id, run_id, window_s)
@@ -167,6 +173,7 @@ def device_live(device_id: PathId, session: SessionDep,
     last = {k: [_num(x) for x in v] for k, v in (st.get("last") or {}).items() if isinstance(v, list)}
     return LiveOut(
         device_id=dev.id, connected=bool(st.get("connected")), recording=True, run_id=run_id, state=st.get("state"),
+        port_present=present, message=port_message(dev.port, present, st),
         elapsed_s=_num(st.get("elapsed_s")), requested_duration_s=run.requested_duration_s if run else None,
         rate_hz=_num(st.get("rate_hz")), temperature=_num(st.get("temperature")), counters=st.get("counters"),
         error=st.get("error"), window_s=window_s, period_s=live_history.period_s,
