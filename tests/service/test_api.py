@@ -226,6 +226,46 @@ def test_errors_are_json_with_detail(srv, c):
     assert "run_id" in r.json()["detail"]
 
 
+def test_openapi_declares_the_error_statuses_routes_return(srv, c):
+    """Each status a route raises (itself or through the helpers it calls) is declared in
+    /openapi.json with the Error body; auth's 401/403, common to all writes, aside."""
+    import inspect
+    import re
+
+    from fastapi.routing import APIRoute
+
+    from service.main import create_app
+
+    spec = c.get("/openapi.json").json()["paths"]
+    assert {"409", "422", "503"} <= set(spec["/api/v1/analyses"]["post"]["responses"])
+    assert {"404", "409", "503"} <= set(spec["/api/v1/schedules/{schedule_id}/run"]["post"]["responses"])
+    assert spec["/api/v1/analyses"]["post"]["responses"]["409"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/Error"}
+    helpers = {r"runtime_or_503\(": {503}, r"get_or_404\(": {404}, r"_done\(": {404, 409},
+               r"check_read_options\(": {422}, r"uploads\.receive\(": {400, 413, 415, 507},
+               r"check_(protocol|port|config)\(": {422}, r"_check\(": {422}}
+    missing = []
+    for route in create_app().routes:
+        if not isinstance(route, APIRoute) or not route.path.startswith("/api/"):
+            continue
+        src = inspect.getsource(route.endpoint)
+        raised = {int(x) for x in re.findall(r"HTTPException\((\d{3})", src)}
+        for pat, codes in helpers.items():
+            if re.search(pat, src):
+                raised |= codes
+        declared = {int(k) for k in route.responses}
+        for method in route.methods:
+            if raised - declared:
+                missing.append(f"{method} {route.path}: {sorted(raised - declared)}")
+    assert not missing, missing
+    # and the behaviour behind one of them: a disabled schedule cannot be run
+    dev = c.post("/api/v1/devices", json={"name": "oas-imu", "port": "/dev/null", "protocol": "csv"}, headers=srv.auth).json()
+    sch = c.post("/api/v1/schedules", json={"name": "off", "device_id": dev["id"], "at": "22:00", "duration_s": 60,
+                                            "enabled": False}, headers=srv.auth).json()
+    r = c.post(f"/api/v1/schedules/{sch['id']}/run", headers=srv.auth)
+    assert r.status_code == 409 and "disabled" in r.json()["detail"]
+
+
 def test_cors_is_off_by_default(c):
     r = c.options("/api/v1/runs", headers={"Origin": "https://evil.example", "Access-Control-Request-Method": "GET"})
     assert "access-control-allow-origin" not in r.headers

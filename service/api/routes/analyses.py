@@ -36,9 +36,13 @@ MEDIA = {
 }
 
 
-@router.post("", response_model=Created, status_code=202, dependencies=[WriteAccess], responses={422: {"model": Error}})
+@router.post("", response_model=Created, status_code=202, dependencies=[WriteAccess],
+             responses={**E409, 422: {"model": Error}, 503: {"model": Error}})
 def create_analysis(body: AnalysisCreate, session: SessionDep):
-    """Queue an analysis of a run; poll GET /analyses/{id} for its state and progress."""
+    """Queue an analysis of a run; poll GET /analyses/{id} for its state and progress.
+
+    422: no such run, or an option the analysis does not take; 409: the run is still recording;
+    503: the service runtime is not running, or the queue (Redis) refused the job."""
     run = session.get(Run, body.run_id)
     if run is None:
         raise HTTPException(422, f"run {body.run_id} does not exist")

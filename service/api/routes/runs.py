@@ -157,7 +157,7 @@ def start_run(body: RunStart, session: SessionDep):
 
 
 @router.post("/{run_id}/stop", response_model=RunOut, status_code=202, dependencies=[WriteAccess],
-             responses={**E404, 409: {"model": Error}})
+             responses={**E404, 409: {"model": Error}, 503: {"model": Error}})
 def stop_run(run_id: PathId, session: SessionDep):
     run = get_or_404(session, Run, run_id, "run")
     rt = runtime_or_503()

@@ -98,9 +98,10 @@ def delete_schedule(schedule_id: PathId, session: SessionDep):
     return Response(status_code=204)
 
 
-@router.post("/{schedule_id}/run", status_code=202, dependencies=[WriteAccess], responses={**E404, 503: {"model": Error}})
+@router.post("/{schedule_id}/run", status_code=202, dependencies=[WriteAccess],
+             responses={**E404, 409: {"model": Error}, 503: {"model": Error}})
 def run_schedule_now(schedule_id: PathId, session: SessionDep):
-    """Fire the schedule once, now (its history gets the entry as usual)."""
+    """Fire the schedule once, now (its history gets the entry as usual); 409 when it is disabled."""
     sch = get_or_404(session, Schedule, schedule_id, "schedule")
     if (sc := _scheduler()) is None:
         raise HTTPException(503, "schedules are off in this service (IMUNOISE_SCHEDULER=false)")
