@@ -283,11 +283,32 @@ def save(cal: dict, path) -> Path:
     return atomic_write(path, json.dumps(cal, indent=2, allow_nan=False) + "\n")
 
 
+def _with_temperature_model(cal: dict, use: str) -> dict:
+    """``cal`` with every temperature entry's ``"use"`` set to ``use`` (a shallow copy; checked)."""
+    if use not in ("polynomial", "lut"):
+        raise ValueError(f"temperature model must be 'polynomial' or 'lut', got {use!r}")
+    if not any(cal[s].get("temperature") for s in ("accel", "gyro")):
+        raise ValueError(f"temperature model {use!r}: the calibration has no temperature terms "
+                         "(fit it with a thermal run, --thermal FILE)")
+    out = dict(cal)
+    for sensor in ("accel", "gyro"):
+        tm = cal[sensor].get("temperature")
+        if not tm:
+            continue
+        tm = dict(tm, use=use)
+        try:
+            _check_temp(tm, sensor)
+        except ValueError as e:
+            raise ValueError(f"temperature model {use!r}: {e}") from None
+        out[sensor] = dict(cal[sensor], temperature=tm)
+    return out
+
+
 def _T(s: dict) -> np.ndarray:
     return np.eye(3) + np.diag(np.asarray(s["scale"], float)) + np.asarray(s["misalignment"], float)
 
 
-def apply(recording: Recording, cal: dict) -> Recording:
+def apply(recording: Recording, cal: dict, *, temperature_model: str | None = None) -> Recording:
     """The recording corrected by a calibration (seed Eq. 15-16, or 17-18 for the simplified model).
 
     Parameters
@@ -296,6 +317,10 @@ def apply(recording: Recording, cal: dict) -> Recording:
         Raw data, SI. Channels other than gx..az are passed through.
     cal : dict
         A CAL.json document (:func:`load`).
+    temperature_model : {"polynomial", "lut"}, optional
+        Use this temperature model instead of the file's choice (``"use"`` of each ``temperature``
+        entry): the polynomial, or the lookup table (linear interpolation, held at its end values).
+        An error when the calibration has no temperature terms, or no lookup table for ``"lut"``.
 
     Returns
     -------
@@ -306,6 +331,8 @@ def apply(recording: Recording, cal: dict) -> Recording:
         g-sensitivity term is skipped likewise.
     """
     validate(cal)
+    if temperature_model is not None:
+        cal = _with_temperature_model(cal, temperature_model)
     simplified = cal["model"] == "simplified"
     data = np.array(recording.data, dtype=np.float64, copy=True)
     notes: list[str] = []
@@ -340,6 +367,8 @@ def apply(recording: Recording, cal: dict) -> Recording:
         warnings.warn(n, UserWarning, stacklevel=2)
     meta = dict(recording.meta)
     meta["calibration"] = {"schema": SCHEMA, "model": cal["model"], "applied": True, "notes": notes,
-                           "equations": "seed Eq. 17-18" if simplified else "seed Eq. 15-16"}
+                           "equations": "seed Eq. 17-18" if simplified else "seed Eq. 15-16",
+                           "temperature_model": {sensor: (cal[sensor].get("temperature") or {}).get("use", "polynomial")
+                                                 for sensor in ("accel", "gyro") if cal[sensor].get("temperature")}}
     return Recording(t=recording.t, data=data, channels=recording.channels, temp=recording.temp,
                      source=recording.source, meta=meta)

@@ -33,7 +33,10 @@ from analysis.calibration.static import check_saturation, detect_static, find_cl
 from analysis.calibration.temperature import fit_thermal, temperature_offset
 from analysis.types import Recording
 
-__all__ = ["fit"]
+__all__ = ["fit", "TEMPERATURE_MODELS"]
+
+#: the temperature models a calibration can use (``temperature.use``): both are fitted and stored
+TEMPERATURE_MODELS = ("polynomial", "lut")
 
 
 def _progress(cb, frac, msg):
@@ -70,6 +73,7 @@ def fit(
     temperature_degree: int = 1,
     reference_temperature: float | None = None,
     lut_step_c: float = 1.0,
+    temperature_model: str = "polynomial",
     gravity: float = G0,
     window_s: float = 0.5,
     threshold: float | None = None,
@@ -107,6 +111,11 @@ def fit(
         A thermal run (with ``temp``) for the temperature terms.
     temperature_degree, lut_step_c : int, float
         Polynomial degree and lookup-table bin width (degC) of the temperature model.
+    temperature_model : {"polynomial", "lut"}
+        Which of the two fitted temperature models the calibration uses (``"use"`` of each
+        ``temperature`` entry; both are stored): the polynomial, or the seed's lookup table
+        (Sec. 3.1.5). The calibration recording is brought to the reference temperature with it too.
+        ``"lut"`` needs ``thermal``.
     reference_temperature : float, optional
         ``T_ref`` (degC); default the mean temperature of ``recording`` if it has one, else of
         ``thermal``.
@@ -124,6 +133,10 @@ def fit(
     """
     if model not in ("full", "simplified"):
         raise ValueError(f"model must be 'full' or 'simplified', got {model!r}")
+    if temperature_model not in TEMPERATURE_MODELS:
+        raise ValueError(f"temperature_model must be 'polynomial' or 'lut', got {temperature_model!r}")
+    if temperature_model != "polynomial" and thermal is None:
+        raise ValueError(f"temperature_model={temperature_model!r} needs a thermal run (thermal=, --thermal FILE)")
     simplified = model == "simplified"
     known = poses is not None
     if misalignment is None:
@@ -161,6 +174,8 @@ def fit(
         kw = dict(reference_c=t_ref, degree=temperature_degree, lut_step_c=lut_step_c)
         tm_a = fit_thermal(thermal, tdet.static, "accel", **kw)
         tm_g = fit_thermal(thermal, tdet.static, "gyro", **kw)
+        for tm in (tm_a, tm_g):
+            tm["use"] = temperature_model
     elif recording.temp is not None:
         span = float(np.ptp(recording.temp))
         if span > 2.0:

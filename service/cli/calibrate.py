@@ -65,6 +65,9 @@ def register(sub) -> None:
     f.add_argument("--reference-temperature", type=float, default=None, metavar="DEGC",
                    help="reference temperature (default: mean of the calibration recording, else of the thermal run)")
     f.add_argument("--lut-step", type=float, default=1.0, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
+    f.add_argument("--temperature-model", choices=("polynomial", "lut"), default=None,
+                   help="temperature model the calibration uses, stored in CAL.json (both are fitted and kept): "
+                        "polynomial (default) or the seed's lookup table (needs --thermal)")
     f.add_argument("--plot", metavar="FILE", help="also write the rest-detection picture (.html or .png)")
     f.add_argument("--quiet", action="store_true", help="no summary on stdout")
     _detect_args(f)
@@ -76,6 +79,9 @@ def register(sub) -> None:
     a.add_argument("-o", "--output", required=True, metavar="OUT", help="output file (format from the extension)")
     a.add_argument("--format", default=None, help="input format (default: detected)")
     a.add_argument("--out-format", default=None, help="output format (default: from the extension)")
+    a.add_argument("--temperature-model", choices=("polynomial", "lut"), default=None,
+                   help="temperature model to apply, overriding CAL.json's choice: polynomial or lut (the lookup "
+                        "table, linear interpolation, held at its ends)")
     a.set_defaults(run=run_apply)
 
     m = s.add_parser("simulate", help="write a simulated calibration recording (with its poses/rotations files and truth)")
@@ -158,6 +164,8 @@ def run_fit(args) -> int:
     if args.poses:
         poses, match = calibration.read_poses(args.poses)
     rotations = calibration.read_rotations(args.rotations) if args.rotations else None
+    if args.temperature_model and not args.thermal:
+        raise ValueError("--temperature-model needs --thermal FILE (a thermal run to fit the temperature terms from)")
     thermal = _read(args.thermal, args.thermal_format) if args.thermal else None
     kw = _det_kwargs(args)
     bar = None if args.quiet else _Progress()
@@ -167,7 +175,8 @@ def run_fit(args) -> int:
             gyro_misalignment=args.gyro_misalignment, g_sensitivity=not args.no_g_sensitivity, rotations=rotations,
             use_gravity_rotations=not args.no_gravity_rotations, thermal=thermal,
             temperature_degree=args.temperature_degree, reference_temperature=args.reference_temperature,
-            lut_step_c=args.lut_step, gravity=kw.pop("gravity"), progress=bar, **kw,
+            lut_step_c=args.lut_step, temperature_model=args.temperature_model or "polynomial",
+            gravity=kw.pop("gravity"), progress=bar, **kw,
         )
     finally:
         if bar is not None:
@@ -220,6 +229,13 @@ def summary(cal: dict) -> str:
     rr = cal["fit"]["residual_rms"]
     lines.append(f"residual rms: accel {rr['accel']:.3g} m/s^2, gyro at rest {rr['gyro_rest']:.3g} rad/s"
                  + (f", rotations {rr['gyro_rotation'] * deg:.3g} deg" if rr.get("gyro_rotation") is not None else ""))
+    for name, sens in (("accel", a), ("gyro", g)):
+        tm = sens.get("temperature")
+        if tm:
+            lut = tm.get("lut") or {}
+            lines.append(f"temperature ({name}): uses the {'lookup table' if tm.get('use') == 'lut' else 'polynomial'} "
+                         f"(polynomial degree {tm.get('polynomial', {}).get('degree', '?')}, lookup table "
+                         f"{len(lut.get('temperature_c', []))} bins), reference {tm.get('reference_c', float('nan')):.4g} degC")
     for u in a.get("unobservable", []):
         lines.append(f"unobservable: {u.split(':')[0]}")
     for n in cal["fit"].get("notes", []):
@@ -237,11 +253,13 @@ def run_apply(args) -> int:
     rec = _read(args.data, args.format)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        out = calibration.apply(rec, cal)
+        out = calibration.apply(rec, cal, temperature_model=args.temperature_model)
     for w in caught:
         print(f"imunoise: warning: {w.message}", file=sys.stderr)
     path = write(out, args.output, format=args.out_format)
-    print(f"corrected ({cal['model']} model, {out.meta['calibration']['equations']}): {path}")
+    used = out.meta["calibration"]["temperature_model"]
+    temp = (", temperature " + ", ".join(f"{k} {v}" for k, v in used.items())) if used else ""
+    print(f"corrected ({cal['model']} model, {out.meta['calibration']['equations']}{temp}): {path}")
     return 0
 
 
