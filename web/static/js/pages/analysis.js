@@ -162,15 +162,33 @@ function comparisonSection(cmp) {
       rows.push([h('span', { class: `axis-${c.slice(-1)}` }, c), t,
         { cell: typeof x.change === 'number' ? `${x.change >= 0 ? '+' : ''}${num(100 * x.change)} %` : '—', class: 'num' },
         { cell: `±${num(100 * x.threshold)} %`, class: 'num' },
-        x.overlap === null ? '—' : (x.overlap ? 'yes' : 'no'), badge(x.status, x.status)]);
+        x.overlap == null ? '—' : (x.overlap ? 'yes' : 'no'), badge(x.status, x.status)]);
     }
+  }
+  const base = h('a', { href: `#/analyses/${cmp.baseline_analysis_id}` }, `analysis ${cmp.baseline_analysis_id}`);
+  let verdict;
+  if (cmp.passed === true) {
+    verdict = h('p', { dataset: { verdict: 'pass' } }, badge('pass', 'pass'), ' compared with ', base, ': no term changed beyond its threshold.');
+  } else if (cmp.passed === false) {
+    // a failed term is one that changed beyond its threshold, or one this analysis lacks
+    const term = (name) => { const [c, t] = name.split('.'); return ((cmp.channels || {})[c] || {})[t]; };
+    const changed = (cmp.failed || []).filter((x) => { const v = term(x); return !v || typeof v.value === 'number'; });
+    const missing = (cmp.failed || []).filter((x) => !changed.includes(x));
+    verdict = h('p', { dataset: { verdict: 'fail' } }, badge('fail', 'fail'), ' compared with ', base, ': ',
+      [changed.length ? `${changed.join(', ')} changed beyond the threshold` : null,
+        missing.length ? `${missing.join(', ')} missing from this analysis` : null].filter(Boolean).join('; ') || 'failed', '.');
+  } else {
+    // null: the service could compare no term, so there is no verdict
+    const why = cmp.reason || 'no term could be compared';
+    verdict = h('p', { dataset: { verdict: 'inconclusive' }, title: why }, badge('inconclusive', 'inconclusive'), ' compared with ', base,
+      `: no verdict (${why}).`);
   }
   return h('section', { class: 'section', 'aria-labelledby': 'h-baseline', id: 'baseline-comparison' },
     h('h2', { id: 'h-baseline' }, 'Against the device\'s baseline'),
-    h('p', {}, cmp.passed ? badge('pass', 'pass') : badge('fail', 'fail'),
-      ` compared with `, h('a', { href: `#/analyses/${cmp.baseline_analysis_id}` }, `analysis ${cmp.baseline_analysis_id}`),
-      cmp.passed ? ': no term changed beyond its threshold.' : `: ${cmp.failed.join(', ')} changed beyond the threshold.`),
-    h('details', {}, h('summary', {}, 'Each term\'s change'), table(['channel', 'term', 'change', 'threshold', '95 % intervals overlap', ''], rows)));
+    verdict,
+    h('details', {}, h('summary', {}, 'Each term\'s change'), rows.length
+      ? table(['channel', 'term', 'change', 'threshold', '95 % intervals overlap', ''], rows)
+      : h('p', { class: 'small muted' }, 'No term has a value in both analyses.')));
 }
 
 export async function render(root, params, ctx) {

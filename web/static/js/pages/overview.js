@@ -10,6 +10,8 @@ import { act, notify, progressBar, showError } from '../ui.js';
 
 const PROTOCOLS = ['csv', 'vectornav', 'xsens', 'mip', 'mavlink'];
 const RAD_TO_DEG_H = (180 / Math.PI) * 3600;
+/** Rows of "Latest analyses": the same ones get their comparison with the baseline. */
+const LATEST = 15;
 
 /** Re-render a container, keeping keyboard focus on the element with the same data-key. */
 function keepFocus(container, render) {
@@ -214,7 +216,7 @@ export async function render(root, params, ctx) {
   async function loadComparisons() {
     const runs = runById();
     const base = Object.fromEntries(state.baselines.map((b) => [b.device_id, b]));
-    const todo = state.analyses.filter((a) => a.state === 'done').slice(0, 12).filter((a) => {
+    const todo = state.analyses.slice(0, LATEST).filter((a) => a.state === 'done').filter((a) => {
       const r = runs[a.run_id];
       const b = r && base[r.device_id];
       return b && b.analysis_id !== a.id && !state.comparisons[`${a.id}:${b.analysis_id}:${b.created_at}`];
@@ -285,14 +287,23 @@ export async function render(root, params, ctx) {
     const c = state.comparisons[`${a.id}:${b.analysis_id}:${b.created_at}`];
     if (!c) return '…';
     if (c.error) return h('span', { class: 'small muted', title: c.error }, 'n/a');
-    if (c.passed) return h('span', {}, badge('pass', 'pass'), h('span', { class: 'small muted' }, ` vs ${b.analysis_id}`));
-    return h('span', {}, badge('fail', 'fail'), h('span', { class: 'small' }, ` ${c.failed.slice(0, 4).join(', ')}${c.failed.length > 4 ? ', …' : ''}`));
+    const vs = h('span', { class: 'small muted' }, ` vs ${b.analysis_id}`);
+    if (c.passed === true) return h('span', {}, badge('pass', 'pass'), vs);
+    if (c.passed === false) {
+      const failed = c.failed || [];
+      return h('span', { title: `against analysis ${b.analysis_id}: ${failed.join(', ')}` }, badge('fail', 'fail'),
+        h('span', { class: 'small' }, ` ${failed.slice(0, 4).join(', ')}${failed.length > 4 ? ', …' : ''}`));
+    }
+    // null: no term could be compared (neither a pass nor a fail)
+    const why = c.reason || 'no term could be compared';
+    return h('span', { title: `against analysis ${b.analysis_id}: ${why}`, dataset: { verdict: 'inconclusive' } },
+      badge('inconclusive', 'inconclusive'), vs);
   }
 
   function drawAnalyses() {
     const runs = runById();
     const devs = devById();
-    const rows = state.analyses.slice(0, 15).map((a) => {
+    const rows = state.analyses.slice(0, LATEST).map((a) => {
       const r = runs[a.run_id];
       const src = r ? (r.filename || (devs[r.device_id] ? `${devs[r.device_id].name}, run ${r.id}` : `run ${r.id}`)) : `run ${a.run_id}`;
       let st = badge(a.state, a.state);
