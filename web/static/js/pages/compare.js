@@ -6,19 +6,31 @@ import { api } from '../api.js';
 import { CHANNELS, DASHES, SYMBOLS, TERMS, colorOf, shade } from '../colors.js';
 import { CONFIG, UNITS, channelTraces, layout, plotly } from '../adev.js';
 import { badge, h, replace } from '../dom.js';
-import { duration, num, qty, when } from '../fmt.js';
+import { duration, isNum, num, qty, when } from '../fmt.js';
 import { showError } from '../ui.js';
+
+/** The recording's temperature from the analysis's data check ("24.8 … 25.3 °C"), or ''. */
+function temperatureText(result) {
+  const c = ((result && result.checks) || []).find((x) => x && x.code === 'temperature' && x.data);
+  if (!c || !isNum(c.data.min) || !isNum(c.data.max)) return '';
+  const lo = num(c.data.min), hi = num(c.data.max);
+  return lo === hi ? `${lo} °C` : `${lo} … ${hi} °C`;
+}
 
 export async function render(root, params, ctx) {
   const [analyses, runs, devices] = await Promise.all([
     api('/analyses?state=done&limit=500'), api('/runs?limit=1000'), api('/devices')]);
   const runById = Object.fromEntries(runs.map((r) => [r.id, r]));
   const devById = Object.fromEntries(devices.map((d) => [d.id, d]));
+  const temps = {}; // analysis id -> its temperature text, once its result is here ('' if none)
+  // "#12 static.csv · sim-imu · 2026-01-05 22:00 · 8 h · 24.8 … 25.3 °C": what, device, when
+  // recorded (else analysed), length, and the temperature where the recording had one
   const label = (a) => {
     const r = runById[a.run_id];
-    const what = r ? (r.filename || (devById[r.device_id] ? `${devById[r.device_id].name} run ${r.id}` : `run ${r.id}`)) : `run ${a.run_id}`;
-    const dev = r && r.filename && devById[r.device_id] ? ` (${devById[r.device_id].name})` : '';
-    return `#${a.id} ${what}${dev} · ${when(a.finished_at)}${r && r.duration_s ? ` · ${duration(r.duration_s)}` : ''}`;
+    const what = r ? (r.filename || `run ${r.id}`) : `run ${a.run_id}`;
+    const dev = r && r.device_id ? (devById[r.device_id] ? devById[r.device_id].name : `device ${r.device_id}`) : 'no device';
+    const date = r && (r.started_at || r.created_at) ? when(r.started_at || r.created_at) : when(a.finished_at);
+    return [`#${a.id} ${what}`, dev, date, r && r.duration_s ? duration(r.duration_s) : null, temps[a.id] || null].filter(Boolean).join(' · ');
   };
   const known = new Set(analyses.map((a) => a.id));
   const sel = {
@@ -35,13 +47,14 @@ export async function render(root, params, ctx) {
   const plotEl = h('div', { class: 'plot', id: 'plot-compare' });
   const ratioBox = h('div', { id: 'ratios' });
   const refSel = h('select', { id: 'compare-ref' });
+  const labelText = {};
   const picker = h('fieldset', { class: 'picker', id: 'compare-picker' }, h('legend', {}, 'Analyses to overlay'),
-    analyses.length ? analyses.map((a) => h('label', {},
+    analyses.length ? analyses.map((a) => h('label', { dataset: { analysis: a.id } },
       h('input', { type: 'checkbox', value: String(a.id), checked: sel.ids.includes(a.id), onchange: (e) => {
         const id = Number(e.target.value);
         sel.ids = e.target.checked ? [...sel.ids, id] : sel.ids.filter((x) => x !== id);
         update();
-      } }), ` ${label(a)}`)) : h('p', { class: 'muted' }, 'No finished analyses yet.'));
+      } }), ' ', (labelText[a.id] = h('span', {}, label(a))))) : h('p', { class: 'muted' }, 'No finished analyses yet.'));
   const sensorRadios = ['gyro', 'accel'].map((sn) => h('label', { class: 'inline' },
     h('input', { type: 'radio', name: 'cmp-sensor', value: sn, checked: sel.sensor === sn, onchange: () => { sel.sensor = sn; update(); } }),
     sn === 'gyro' ? ' gyroscopes' : ' accelerometers'));
@@ -70,8 +83,43 @@ export async function render(root, params, ctx) {
     h('section', { class: 'section', 'aria-labelledby': 'h-cmp-ratio' }, h('h2', { id: 'h-cmp-ratio' }, 'Term ratios'), ratioBox));
 
   async function result(id) {
-    if (!cache[id]) cache[id] = api(`/analyses/${id}`).then((a) => a.result);
+    if (!cache[id]) {
+      cache[id] = api(`/analyses/${id}`).then((a) => { noteTemperature(id, a.result); return a.result; });
+      cache[id].catch(() => { delete cache[id]; });
+    }
     return cache[id];
+  }
+
+  // The temperature is in each analysis's result (its data check), not in the lists: the result
+  // of a label is fetched once the label scrolls into view, a few at a time.
+  function noteTemperature(id, r) {
+    if (id in temps) return;
+    temps[id] = temperatureText(r);
+    if (labelText[id]) labelText[id].textContent = label(analyses.find((a) => a.id === id));
+    for (const o of refSel.options) if (Number(o.value) === id) o.textContent = label(analyses.find((a) => a.id === id));
+  }
+  const wanted = [];
+  let fetching = 0;
+  let stopObserving = null;
+  function pump() {
+    while (fetching < 3 && wanted.length) {
+      const id = wanted.shift();
+      if (id in temps || !ctx.alive()) continue;
+      fetching += 1;
+      result(id).catch(() => { temps[id] = ''; }).finally(() => { fetching -= 1; pump(); });
+    }
+  }
+  if (analyses.length && 'IntersectionObserver' in window) {
+    const seen = new IntersectionObserver((entries) => {
+      for (const e of entries) {
+        if (!e.isIntersecting) continue;
+        seen.unobserve(e.target);
+        wanted.push(Number(e.target.dataset.analysis));
+      }
+      pump();
+    }, { root: picker, rootMargin: '200px 0px' });
+    for (const el of picker.querySelectorAll('label[data-analysis]')) seen.observe(el);
+    stopObserving = () => seen.disconnect();
   }
 
   let seq = 0;
@@ -139,7 +187,7 @@ export async function render(root, params, ctx) {
           cells.map((x) => h('td', { class: `num ratio ${x ? x.status : ''}` },
             x && typeof x.change === 'number'
               ? [`×${num(1 + x.change)}`, ' ', badge(x.status, x.status), x.overlap === false ? h('span', { class: 'small' }, ' (intervals apart)') : '']
-              : '—'))));
+              : (x && x.status && x.status !== 'n/a' ? ['—', ' ', badge(x.status, x.status)] : '—')))));
       }
     }
     replace(ratioBox,
@@ -151,5 +199,5 @@ export async function render(root, params, ctx) {
   }
 
   await update();
-  return () => { if (window.Plotly) window.Plotly.purge(plotEl); };
+  return () => { if (stopObserving) stopObserving(); if (window.Plotly) window.Plotly.purge(plotEl); };
 }
