@@ -24,7 +24,7 @@ export function unit(u) {
   if (!u) return '';
   return String(u)
     .replace(/sqrt\(([^)]+)\)/g, '√$1')
-    .replace(/\^2/g, '²').replace(/\^3/g, '³').replace(/\^-1/g, '⁻¹')
+    .replace(/\^2/g, '²').replace(/\^3/g, '³').replace(/\^4/g, '⁴').replace(/\^-1/g, '⁻¹')
     .replace(/\bug\b/g, 'µg').replace(/\bdegC\b/g, '°C');
 }
 

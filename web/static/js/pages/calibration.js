@@ -7,7 +7,7 @@ import { api } from '../api.js';
 import { AXIS } from '../colors.js';
 import { CONFIG, plotly } from '../adev.js';
 import { h, replace, table } from '../dom.js';
-import { count, num, qty, unit } from '../fmt.js';
+import { count, isNum, num, qty, unit } from '../fmt.js';
 import { notify, showError } from '../ui.js';
 
 const AX = ['x', 'y', 'z'];
@@ -54,13 +54,76 @@ function sensorSection(doc, sensor) {
   if (mm) grid.append(mm);
   if (isG && p.g_sensitivity) grid.append(matrixTable('g-sensitivity G_g', p.g_sensitivity, sg.g_sensitivity, { factor: (180 / Math.PI) * G0, unit: 'deg/s per g' }));
   parts.push(grid);
-  if (p.temperature) {
-    parts.push(h('h3', {}, 'Temperature model'), h('pre', { class: 'small' }, JSON.stringify(p.temperature, null, 1).slice(0, 2000)));
-  }
+  if (p.temperature) parts.push(temperatureSection(p.temperature, sensor));
   const sol = p.solution && (p.solution.parameters !== undefined ? p.solution : p.solution.rests);
   if (sol) parts.push(h('p', { class: 'small muted' }, `least squares: ${sol.parameters} parameters from ${sol.equations} equations (${sol.dof} dof), variance factor ${num(sol.variance_factor)}, condition ${num(sol.condition)}, σ from ${sol.sigma_from || '—'}`));
   return h('section', { class: 'section', dataset: { sensor } }, parts);
 }
+
+const SI = { accel: 'm/s^2', gyro: 'rad/s' };
+const LAB = { accel: { factor: 1e3 / G0, unit: 'mg' }, gyro: { factor: DEG_H, unit: 'deg/h' } };
+const perDeg = (u, j) => `${u}/degC${j > 1 ? `^${j}` : ''}`;
+
+/** The temperature model of one sensor (analysis/calibration/temperature.py): the bias term
+ *  sum_j c_j (T - T_ref)^j per axis, with its σ, and the lookup table of the seed's Sec. 3.1.5. */
+function temperatureSection(tm, sensor) {
+  const si = SI[sensor];
+  const lab = LAB[sensor];
+  const poly = tm.polynomial || {};
+  const coef = poly.coefficients || [];
+  const sig = (tm.sigma || {}).coefficients || [];
+  const degree = poly.degree || (coef[0] ? coef[0].length : 0);
+  const lut = tm.lut || {};
+  const use = tm.use || 'polynomial';
+  const range = tm.range_c || [];
+  const facts = [
+    ['reference temperature', isNum(tm.reference_c) ? `${num(tm.reference_c)} °C` : '—'],
+    ['calibrated range', isNum(range[0]) && isNum(range[1]) ? `${num(range[0])} … ${num(range[1])} °C` : '—'],
+    ['applied as', use === 'lut' ? `the lookup table (linear between rows, ${lut.outside_range || 'held at the end values'} outside)`
+      : `the polynomial of degree ${degree}, zero at the reference temperature`],
+    ['from', [isNum(tm.rests) ? `${tm.rests} rests` : null, isNum(tm.blocks) ? `${count(tm.blocks)} blocks` : null].filter(Boolean).join(', ') || '—'],
+  ];
+  const parts = [h('h3', {}, 'Temperature model'),
+    h('dl', { class: 'kv small' }, facts.map(([k, v]) => [h('dt', {}, k), h('dd', {}, v)])),
+    degree ? h('p', { class: 'small muted' }, `bias term added to the measurement, per axis: ${
+      Array.from({ length: degree }, (_, k) => `${degree > 1 ? `c${sub(k + 1)}` : 'c'} (T − T_ref)${k ? sup(k + 1) : ''}`).join(' + ')}, T in °C`) : null];
+  if (degree) {
+    const heads = ['axis'];
+    for (let j = 1; j <= degree; j += 1) {
+      const u = (poly.units || [])[j - 1] || perDeg(si, j);
+      heads.push(`${degree > 1 ? `c${sub(j)}` : 'coefficient'} ± σ (${unit(u)})`);
+      heads.push(`(${unit(perDeg(lab.unit, j))})`);
+    }
+    if (tm.residual_rms) heads.push(`fit residual (${unit(si)})`);
+    const rows = AX.map((ax, i) => {
+      const cells = [h('span', { class: `axis-${ax}` }, ax)];
+      for (let j = 0; j < degree; j += 1) {
+        const v = (coef[i] || [])[j], sv = (sig[i] || [])[j];
+        cells.push({ cell: pm(v, sv), class: 'num' }, { cell: pm(v, sv, lab.factor), class: 'num' });
+      }
+      if (tm.residual_rms) cells.push({ cell: num(tm.residual_rms[i]), class: 'num' });
+      return cells;
+    });
+    parts.push(h('div', { class: 'temperature-coefficients' },
+      table(heads, rows, { caption: `Temperature coefficients${use === 'polynomial' ? ' (applied)' : ''}` })));
+  }
+  const tt = lut.temperature_c || [];
+  if (tt.length) {
+    const lu = lut.units || si;
+    const rows = tt.map((t, k) => [{ cell: num(t), class: 'num' },
+      ...AX.map((_, i) => ({ cell: num(((lut.offset || [])[k] || [])[i]), class: 'num' })),
+      ...AX.map((_, i) => ({ cell: num(((lut.offset || [])[k] || [])[i] * lab.factor), class: 'num' }))]);
+    parts.push(h('div', { class: 'temperature-lut' }, table(
+      ['T (°C)', ...AX.map((ax) => h('span', { class: `axis-${ax}` }, `${ax} (${unit(lu)})`)), ...AX.map((ax) => h('span', { class: `axis-${ax}` }, `${ax} (${unit(lab.unit)})`))],
+      rows, { caption: `Lookup table: bias offset against temperature, ${tt.length} rows${isNum(lut.step_c) ? ` in ${num(lut.step_c)} °C bins` : ''}${use === 'lut' ? ' (applied)' : ''}` })));
+  }
+  return h('div', { class: 'temperature-model', dataset: { sensor } }, parts);
+}
+
+const SUB = '₀₁₂₃₄₅₆₇₈₉';
+const SUP = '⁰¹²³⁴⁵⁶⁷⁸⁹';
+const sub = (j) => String(j).split('').map((c) => SUB[Number(c)]).join('');
+const sup = (j) => String(j).split('').map((c) => SUP[Number(c)]).join('');
 
 async function residualPlot(el, fit) {
   const rr = fit.residual_rms || {};
@@ -81,19 +144,22 @@ async function residualPlot(el, fit) {
   }, CONFIG);
 }
 
+/** x, y, z: each component unbroken, the line free to break between them. */
+const vec = (vs, f) => h('span', { class: 'vec' }, vs.map((v, i) => [i ? ', ' : '', h('span', { class: 'nowrap' }, f(v))]));
+
 function poseTable(fit) {
   const ivs = fit.static_intervals || [];
   const rows = ivs.map((iv) => [
     { cell: String(iv.pose), class: 'num' },
-    { cell: `${num(iv.start_s)} … ${num(iv.end_s)} s`, class: 'num' },
+    { cell: `${num(iv.start_s)} … ${num(iv.end_s)}`, class: 'num' },
     { cell: count(iv.samples), class: 'num r' },
-    iv.listed_pose ? { cell: iv.listed_pose.map((v) => num(Math.abs(v) < 1e-9 ? 0 : v, 2)).join(', '), class: 'num' } : '—',
-    iv.accel_mean ? { cell: iv.accel_mean.map((v) => num(v)).join(', '), class: 'num' } : '—',
-    { cell: qty(iv.accel_residual, 'm/s^2'), class: 'num' },
-    { cell: `${num((iv.accel_residual * 1e3) / G0)} mg`, class: 'num' },
+    iv.listed_pose ? { cell: vec(iv.listed_pose, (v) => num(Math.abs(v) < 1e-9 ? 0 : v, 2)), class: 'num wrap' } : '—',
+    iv.accel_mean ? { cell: vec(iv.accel_mean, (v) => num(v)), class: 'num wrap' } : '—',
+    { cell: [`${num((iv.accel_residual * 1e3) / G0)} mg`, h('br'), h('span', { class: 'small muted' }, qty(iv.accel_residual, 'm/s^2'))], class: 'num' },
     { cell: `${num(iv.gyro_residual * DEG_H)} deg/h`, class: 'num' },
   ]);
-  return table(['pose', 'rest', 'samples', 'listed pose (g)', 'mean specific force (m/s²)', 'accel residual', 'accel (mg)', 'gyro residual'], rows, { caption: 'Residuals per pose (RMS over each rest)' });
+  return h('div', { id: 'pose-residuals' }, table(['pose', 'rest (s)', 'samples', 'listed pose (g)', 'mean specific force (m/s²)', 'accel residual', 'gyro residual'], rows,
+    { caption: 'Residuals per pose (RMS over each rest)' }));
 }
 
 export function renderCalibration(box, doc, name) {
