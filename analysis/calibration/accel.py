@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from analysis.calibration._common import AXES, G0, CalibrationError
+from analysis.calibration.drift import drift_cov, reml, with_drift
 from analysis.calibration.lsq import LsqResult, excess_variance, solve
 from analysis.calibration.model import build_T, mis_basis, mis_names
 
@@ -117,6 +118,7 @@ def fit_known_poses(
     gravity: float = G0,
     form: str = "full",
     simplified: bool = False,
+    times: np.ndarray | None = None,
 ) -> AccelFit:
     """Bias, scale and misalignment from rests in known orientations (seed Eq. 19-20).
 
@@ -133,6 +135,10 @@ def fit_known_poses(
         Misalignment form of ``M_a`` (6 or 3 parameters).
     simplified : bool
         Bias only (seed Eq. 13, corrected by Eq. 18).
+    times : ndarray, shape (n,), optional
+        Each rest's mid time since the recording started, s: the rests are then weighted under
+        white noise plus a random walk of the bias (:mod:`analysis.calibration.drift`), so the
+        sigmas include what a wandering bias leaves uncertain; the bias is the one at the start.
 
     Raises
     ------
@@ -164,7 +170,15 @@ def fit_known_poses(
 
     r = solve_with(sem)
     tau2 = 0.0
-    for _ in range(3):  # rests that scatter more than their noise: a common extra variance (random effects)
+    if times is not None:  # the weighted estimate, its covariance under white noise + drift
+        t = np.asarray(times, float)
+        c, D = _corrected_and_derivs(r.x, f, form, simplified, E_m)
+        e, J = (c - g * u).ravel(), D.reshape(-1, len(r.x))
+        C = drift_cov(t)
+        q = reml(e, sem.ravel() ** 2, J, C)
+        r = with_drift(r, e, J, sem.ravel() ** 2, C, q)
+        tau2 = q * float(np.max(t)) / 3.0 if len(t) else 0.0
+    for _ in range(3 if times is None else 0):  # extra scatter per rest: a common variance (random effects)
         c, _ = _corrected_and_derivs(r.x, f, form, simplified, E_m)
         t2 = excess_variance(c - g * u, sem**2 + tau2, r.dof)
         if t2 <= 0:
@@ -183,6 +197,7 @@ def fit_unknown_poses(
     gravity: float = G0,
     simplified: bool = False,
     min_poses: int = 9,
+    times: np.ndarray | None = None,
 ) -> AccelFit:
     """Bias, scale and non-orthogonality from rests in unknown orientations (gravity magnitude).
 
@@ -199,6 +214,10 @@ def fit_unknown_poses(
         Bias only (a sphere centre, at least 4 rests).
     min_poses : int
         Fewest distinct orientations accepted (9 for the full model).
+    times : ndarray, shape (n,), optional
+        Each rest's mid time since the recording started, s: white noise plus a random walk of
+        the bias, as in :func:`fit_known_poses` (the drift seen along each rest's gravity
+        direction).
     """
     form = "triangular"
     f, sem, E_m, names = _setup(means, sems, form, simplified)
@@ -233,7 +252,18 @@ def fit_unknown_poses(
 
     r = solve_with(sem)
     tau2 = 0.0
-    for _ in range(3):  # rests that scatter more than their noise: a common extra variance (random effects)
+    if times is not None:  # the weighted estimate, its covariance under white noise + drift
+        t = np.asarray(times, float)
+        c, D = _corrected_and_derivs(r.x, f, form, simplified, E_m)
+        nc = np.linalg.norm(c, axis=1)
+        uc = c / nc[:, None]
+        e, J = nc - g, np.einsum("ni,nip->np", uc, D)
+        var = np.sum((uc * sem) ** 2, axis=1)
+        C = drift_cov(t, directions=uc)
+        q = reml(e, var, J, C)
+        r = with_drift(r, e, J, var, C, q)
+        tau2 = q * float(np.max(t)) / 3.0 if len(t) else 0.0
+    for _ in range(3 if times is None else 0):  # extra scatter per rest: a common variance (random effects)
         c, _ = _corrected_and_derivs(r.x, f, form, simplified, E_m)
         uc = c / np.linalg.norm(c, axis=1, keepdims=True)
         t2 = excess_variance(np.linalg.norm(c, axis=1) - g, np.sum((uc * sem) ** 2, axis=1) + tau2, r.dof)

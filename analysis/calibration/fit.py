@@ -209,21 +209,24 @@ def fit(
             "scale or misalignment"
         )
 
+    # rest times from the start: the bias may wander (random walk) between rests (analysis.calibration.drift)
+    t_rest = np.array([0.5 * (iv.t0 + iv.t1) for iv in statics]) - float(recording.t[0])
+
     # 3. accelerometer
     _progress(progress, 0.3, "accelerometer")
     if known:
         P = match_poses(np.asarray(poses, float), fm, pose_match)
-        acc = fit_known_poses(fm, fs, P, gravity=gravity, form=misalignment, simplified=simplified)
+        acc = fit_known_poses(fm, fs, P, gravity=gravity, form=misalignment, simplified=simplified, times=t_rest)
     else:
         P = None
-        acc = fit_unknown_poses(fm, fs, gravity=gravity, simplified=simplified)
+        acc = fit_unknown_poses(fm, fs, gravity=gravity, simplified=simplified, times=t_rest)
 
     # 4. gyroscope: rests
     _progress(progress, 0.5, "gyroscope bias")
     gm = np.stack([iv.gyro_mean for iv in statics])
     gs = np.stack([iv.gyro_sem for iv in statics])
     use_G = g_sensitivity and not simplified
-    gb = fit_bias(gm, gs, acc.corrected, g_sensitivity=use_G)
+    gb = fit_bias(gm, gs, acc.corrected, g_sensitivity=use_G, times=t_rest)
 
     # 5. gyroscope: motion
     mf = None

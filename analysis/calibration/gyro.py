@@ -32,6 +32,7 @@ import numpy as np
 
 from analysis import chi2 as _chi2
 from analysis.calibration._common import AXES, CalibrationError
+from analysis.calibration.drift import drift_cov, reml, with_drift
 from analysis.calibration.lsq import LsqResult, excess_variance, solve
 from analysis.calibration.model import build_T, mis_basis, mis_names
 from analysis.calibration.rotation import integrate_batch, qconj, qrotate, rotvec_increments
@@ -57,8 +58,15 @@ class BiasFit:
     excess_sigma: float = 0.0  # rest-to-rest bias scatter beyond the white noise, rad/s
 
 
-def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensitivity: bool = True) -> BiasFit:
+def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensitivity: bool = True,
+             times: np.ndarray | None = None) -> BiasFit:
     """``b_g`` and ``G_g`` from rest means (linear least squares, analytic Jacobian).
+
+    With ``times`` (each rest's mid time since the recording started, s) the rests are weighted
+    by the covariance of white noise plus a random walk of the bias, whose intensity is estimated
+    from the rests themselves (:mod:`analysis.calibration.drift`): the bias returned is the one
+    at the start of the recording, and its sigma includes what a wandering bias (K, B) leaves
+    uncertain. Without ``times``: white noise plus a common extra scatter per rest.
 
     Parameters
     ----------
@@ -101,7 +109,17 @@ def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensit
     chi2 = float(np.sum(r.residuals**2))
     pval = _chi2.sf(chi2, r.dof) if r.dof > 0 else 1.0
     tau2 = 0.0
-    for _ in range(3):  # then a common extra variance per rest (random effects, lsq.excess_variance)
+    if times is not None:
+        # the weighted estimate, its covariance under white noise + a random walk of the bias
+        # (one intensity for the three axes, by REML; analysis.calibration.drift)
+        t = np.asarray(times, float)
+        J0r = J0.reshape(-1, p)
+        e = w.ravel() + J0r @ r.x
+        C = drift_cov(t)
+        q = reml(e, sem.ravel() ** 2, J0r, C)
+        r = with_drift(r, e, J0r, sem.ravel() ** 2, C, q)
+        tau2 = q * (float(np.max(t)) if len(t) else 0.0) / 3.0  # drift variance about its start, run average
+    for _ in range(3 if times is None else 0):  # a common extra variance per rest (random effects, lsq.excess_variance)
         e = w - r.x[:3] - (f @ r.x[3:].reshape(3, 3).T if g_sensitivity else 0.0)
         t2 = excess_variance(e, sem**2 + tau2, r.dof)
         if t2 <= 0:

@@ -7,10 +7,12 @@ changes), for each axis::
 
 ``c_k`` absorbs what depends on the orientation of rest ``k`` (gravity through ``S``, ``M`` and
 ``G_g``); the polynomial is the temperature term, zero at the stated reference temperature
-``T_ref`` (degree 1 is the seed's linear ``T dT``). The fit uses block means (``block_s``) weighted
-by their standard errors; the residual variance factor is inflated by ``(1 + rho) / (1 - rho)``
-with ``rho`` the lag-1 autocorrelation of the block residuals, because slow noise (bias
-instability, random walk) makes neighbouring blocks err together.
+``T_ref`` (degree 1 is the seed's linear ``T dT``). The fit uses block means (``block_s``, longer
+when there would be more than ``MAX_BLOCKS``) under white noise plus a random walk of the bias in
+time (:mod:`analysis.calibration.drift`; its intensity by REML, one for the three axes): a
+temperature that changes slowly with time is hard to tell from a wandering bias, and the sigma of
+the coefficients says how hard (weighted least squares with white noise alone gave sigmas 10-20
+times too small on a simulated consumer-grade IMU).
 
 The seed's lookup table (Sec. 3.1.5) is given too: the mean of ``y - c_k`` in temperature bins of
 ``lut_step_c``, applied by linear interpolation (held constant outside the calibrated range).
@@ -21,11 +23,13 @@ from __future__ import annotations
 import numpy as np
 
 from analysis.calibration._common import AXES, CalibrationError, sensor_block
+from analysis.calibration.drift import drift_cov, reml, whitener
 from analysis.calibration.lsq import solve
 
 __all__ = ["fit_thermal", "temperature_offset"]
 
 UNITS = {"accel": "m/s^2", "gyro": "rad/s"}
+MAX_BLOCKS = 300  # block means in the fit (the drift covariance is a dense n x n matrix)
 
 
 def fit_thermal(
@@ -68,7 +72,11 @@ def fit_thermal(
     T = np.asarray(recording.temp, dtype=float)
     rate = recording.rate_hz
     nb = max(2, int(round(block_s * rate)))
-    ys, ss, ts, ks = [], [], [], []
+    rest_samples = sum(iv.stop - iv.start for iv in intervals)
+    nb = max(nb, int(np.ceil(rest_samples / MAX_BLOCKS)))  # the drift covariance is dense: bound its size
+    tt = np.asarray(recording.t, dtype=float)
+    t_start = float(tt[0]) if len(tt) else 0.0
+    ys, ss, ts, ks, times = [], [], [], [], []
     for k, iv in enumerate(intervals):
         m = (iv.stop - iv.start) // nb
         if m < 1:
@@ -79,12 +87,14 @@ def fit_thermal(
         ss.append(seg.std(axis=1, ddof=1) / np.sqrt(nb))
         ts.append(tseg.mean(axis=1))
         ks.append(np.full(m, k))
+        times.append(tt[iv.start : iv.start + m * nb].reshape(m, nb).mean(axis=1) - t_start)
     if not ys:
         raise CalibrationError("thermal run: no rest long enough for one block")
     Y = np.concatenate(ys)
     S = np.maximum(np.concatenate(ss), 1e-15)
     Tb = np.concatenate(ts)
     K = np.concatenate(ks)
+    tb = np.concatenate(times)
     span = float(Tb.max() - Tb.min())
     if span < min_span_c:
         raise CalibrationError(
@@ -100,21 +110,21 @@ def fit_thermal(
     sig = np.zeros((3, degree))
     offsets = np.zeros((3, nk))
     rms = np.zeros(3)
+    A = np.zeros((len(Y), nk + degree))
+    A[np.arange(len(Y)), kidx] = 1.0
+    A[:, nk:] = P
+    C = drift_cov(tb, axes=1)
+    q = reml(Y, S**2, A, C)  # one random-walk intensity for the three axes
     for a in range(3):
-        A = np.zeros((len(Y), nk + degree))
-        A[np.arange(len(Y)), kidx] = 1.0
-        A[:, nk:] = P
-        Aw = A / S[:, a : a + 1]
-        yw = Y[:, a] / S[:, a]
+        Linv = whitener(S[:, a] ** 2, C, q)
+        Aw = Linv @ A
+        yw = Linv @ Y[:, a]
         names = [f"c{k}" for k in used] + [f"T_{sensor[0]}{AXES[a]}^{j}" for j in range(1, degree + 1)]
         r = solve(lambda p, Aw=Aw, yw=yw: Aw @ p - yw, np.zeros(nk + degree), names, jac=lambda p, Aw=Aw: Aw,
                   what=f"temperature model ({sensor} {AXES[a]})",
                   hint=" (the temperature must change within a rest, not only between rests)")
-        res = r.residuals
-        rho = float(np.clip(np.dot(res[1:], res[:-1]) / max(np.dot(res, res), 1e-300), 0.0, 0.95))
-        infl = (1 + rho) / (1 - rho)
         coef[a] = r.x[nk:]
-        sig[a] = r.sigma[nk:] * np.sqrt(infl)
+        sig[a] = r.sigma[nk:]
         offsets[a] = r.x[:nk]
         rms[a] = float(np.sqrt(np.mean((A @ r.x - Y[:, a]) ** 2)))
     # lookup table: mean of (y - c_k) per temperature bin
@@ -147,6 +157,8 @@ def fit_thermal(
         "residual_rms": rms.tolist(),
         "rests": int(nk),
         "blocks": int(len(Y)),
+        "drift": {"random_walk_q": float(q), "units": f"({unit})^2/s",
+                  "model": "block means: white noise + a random walk of the bias in time (REML)"},
     }
 
 
