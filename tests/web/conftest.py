@@ -48,17 +48,58 @@ class Lab:
 
 
 def _calibration(tmp: Path, out: dict) -> None:
-    """A CAL.json from a simulated tumble (imunoise calibrate simulate + fit), made in the background."""
+    """A CAL.json from a simulated tumble, with the temperature terms from a simulated thermal run
+    (a tumble while the temperature ramps 20 -> 40 degC): imunoise calibrate simulate + fit
+    --thermal, made in the background."""
     try:
         env = {k: v for k, v in os.environ.items() if not k.startswith("IMUNOISE_")}
-        data = tmp / "cal.csv"
-        subprocess.run([str(BIN), "calibrate", "simulate", str(data), "--protocol", "tumble", "--seed", "3"],
-                       env=env, check=True, capture_output=True, timeout=120)
+        data, thermal = tmp / "cal.csv", tmp / "thermal.csv"
+        for path, extra in ((data, ["--seed", "3"]), (thermal, ["--seed", "4", "--temperature", "20", "40"])):
+            subprocess.run([str(BIN), "calibrate", "simulate", str(path), "--protocol", "tumble", *extra],
+                           env=env, check=True, capture_output=True, timeout=120)
         subprocess.run([str(BIN), "calibrate", "fit", str(data), "--json", str(tmp / "cal.json"),
-                        "--poses", str(tmp / "cal.poses.json")], env=env, check=True, capture_output=True, timeout=120)
+                        "--poses", str(tmp / "cal.poses.json"), "--thermal", str(thermal)],
+                       env=env, check=True, capture_output=True, timeout=120)
         out["path"] = tmp / "cal.json"
     except Exception as e:  # the calibration test reports it
         out["error"] = f"{type(e).__name__}: {getattr(e, 'stderr', '') or e}"
+
+
+def _long_result(tmp: Path, out: dict) -> None:
+    """The result of a simulated 12 h, 200 Hz recording (tests/web/long_result.py), made in the background."""
+    try:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("IMUNOISE_")}
+        subprocess.run([sys.executable, "-m", "tests.web.long_result", str(tmp / "long.json")], cwd=ROOT,
+                       env=env, check=True, capture_output=True, timeout=300)
+        out["path"] = tmp / "long.json"
+    except Exception as e:  # the 12 h test reports it
+        out["error"] = f"{type(e).__name__}: {getattr(e, 'stderr', '') or e}"
+
+
+def store_analysis(lab: Lab, run_id: int, result: dict) -> int:
+    """A finished analysis of ``run_id`` with the given result, written into the service's database
+    as its worker writes one (state done, the strict JSON of service.jobs.dump_result); its id.
+    For results the pipeline would take too long to make from a recording here."""
+    from sqlalchemy.orm import Session
+
+    from service import db
+    from service.jobs import dump_result
+    from service.models import Analysis, utcnow
+
+    srv = lab.srv
+    url = srv.env.get("IMUNOISE_DATABASE_URL") or f"sqlite:///{(srv.data_dir / 'imunoise.db').resolve()}"
+    eng = db.make_engine(url.replace("postgresql://", "postgresql+psycopg://"))
+    try:
+        with Session(eng) as s:
+            now = utcnow()
+            a = Analysis(run_id=run_id, state="done", progress=1.0, message="done", options={}, attempts=1,
+                         worker="tests/web store_analysis", result=dump_result(result), created_at=now,
+                         started_at=now, finished_at=now, heartbeat_at=now)
+            s.add(a)
+            s.commit()
+            return a.id
+    finally:
+        eng.dispose()
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +114,9 @@ def lab(tmp_path_factory):
     cal: dict = {}
     cal_thread = threading.Thread(target=_calibration, args=(tmp, cal), daemon=True)
     cal_thread.start()
+    long: dict = {}
+    long_thread = threading.Thread(target=_long_result, args=(tmp, long), daemon=True)
+    long_thread.start()
     handle, port, protocol = simulator.start(rate_hz=100, speed=1, protocol="xsens", link=str(tmp / "imu0"))
     srv = Server(tmp / "data", WORKERS=2, SERIAL_PORTS=f"/dev/*,{tmp}/*")  # the simulator links its pty in tmp
     try:
@@ -95,6 +139,7 @@ def lab(tmp_path_factory):
         }
         lab = Lab(srv, token, device, run_id, paths)
         lab.calibration, lab.cal_thread = cal, cal_thread
+        lab.long, lab.long_thread = long, long_thread
         SHOTS.mkdir(parents=True, exist_ok=True)
         yield lab
         with lab.client() as c:
@@ -132,4 +177,4 @@ def page(browser, lab):
     assert not errors, f"errors in the page: {errors}"
 
 
-__all__ = ["Lab", "SHOTS", "wait_analysis", "wait_for", "sys"]
+__all__ = ["Lab", "SHOTS", "store_analysis", "wait_analysis", "wait_for", "write_csv", "sys"]

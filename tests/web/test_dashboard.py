@@ -1,22 +1,25 @@
 """The dashboard end to end in headless Chromium against a real `imunoise serve`: the overview lists
 the simulated device with its live state, an upload through the page produces an analysis whose
-plots have the expected traces, exports download, the baseline button works, analyses compare, a
-schedule is created, paused and edited, a bad token shows the API's own message, a calibration
-file is shown, the keyboard reaches everything, and nothing is fetched from anywhere but the
-service. Every page is photographed at 1280 and 800 px (out/screenshots/) and must not be wider
+plots have the expected traces, exports download, the baseline button works, every listed analysis
+gets its verdict (pass, fail or inconclusive), a 12 h analysis draws fast from its stored curve,
+analyses compare (labelled with device, date and temperature), a schedule is created, paused and
+edited, a bad token shows the API's own message, a calibration file is shown with its temperature
+model, the keyboard reaches everything, and nothing is fetched from anywhere but the service. Every page is photographed at 1280 and 800 px (out/screenshots/) and must not be wider
 than the window at either width."""
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import re
+import time
 
 import httpx
 import pytest
 import yaml
 
-from tests.web.conftest import SHOTS, wait_analysis, wait_for
+from tests.web.conftest import SHOTS, store_analysis, wait_analysis, wait_for, write_csv
 
 AXIS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 CHANNELS = {"gyro": ["gx", "gy", "gz"], "accel": ["ax", "ay", "az"]}
@@ -54,6 +57,13 @@ def shots(page, name):
     page.set_viewport_size({"width": 1280, "height": 900})
 
 
+def number(text: str) -> float:
+    """A number as the page prints it: "-0.154", "2.44×10⁻⁴"."""
+    sup = str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")
+    m, _, e = text.strip().replace("−", "-").partition("×10")
+    return float(m) * 10 ** int(e.translate(sup)) if e else float(m)
+
+
 def rgb(hexcolor: str) -> tuple[int, int, int]:
     n = int(hexcolor[1:], 16)
     return (n >> 16) & 255, (n >> 8) & 255, n & 255
@@ -78,6 +88,14 @@ def as_exported(lab, aid, result: dict) -> dict:
     if not out.get("run"):
         out["run"] = {"run_id": f"{run['id']}" + (f" ({run['filename']})" if run["filename"] else "")}
     return out
+
+
+def clipped_tables(page, within="main"):
+    """Captions (or first headers) of the tables in ``within`` wider than their scrolling wrapper."""
+    return page.evaluate("""sel => [...document.querySelectorAll(`${sel} .table-wrap`)]
+      .filter(w => w.scrollWidth > w.clientWidth + 1)
+      .map(w => { const t = w.querySelector('table'); const c = t && (t.querySelector('caption') || t.querySelector('th'));
+                  return `${c ? c.innerText : '?'}: ${w.scrollWidth} > ${w.clientWidth} px`; })""", within)
 
 
 def need(lab, key):
@@ -255,6 +273,59 @@ def test_overview_lists_the_simulated_device_live(page, lab):
     shots(page, "overview")
 
 
+INCONCLUSIVE = "no term has a value in both analyses"
+
+
+def inconclusive_comparison(page, aid, baseline_id, device_id):
+    """The comparison of ``aid`` answered as the service answers when it can compare no term:
+    passed null, with the reason (the verdict the service's baselines give then)."""
+    body = {"analysis_id": aid, "baseline_analysis_id": baseline_id, "device_id": device_id, "passed": None,
+            "failed": [], "reason": INCONCLUSIVE, "channels": {}}
+    page.route(f"**/api/v1/analyses/{aid}/comparison",
+               lambda route: route.fulfill(status=200, content_type="application/json", body=json.dumps(body)))
+
+
+def test_overview_judges_every_listed_analysis(page, lab):
+    """All of the latest analyses shown get their verdict against the baseline (the 13th to 15th
+    rows once stayed at '…'), and an inconclusive comparison (passed null) is no pass."""
+    aid, aid2 = need(lab, "aid"), need(lab, "aid2")
+    passing, failing = analysis_json(lab, aid), analysis_json(lab, aid2)
+    with lab.client() as c:
+        run_id = c.get(f"/api/v1/analyses/{aid}").json()["run_id"]
+    # the 15 newest analyses, all of the baseline's device: even ones as the baseline, odd ones noisier
+    ids = [store_analysis(lab, run_id, failing if k % 2 else passing) for k in range(15)]
+    odd = ids[0]  # the oldest of them: the 15th row
+    inconclusive_comparison(page, odd, aid, lab.device["id"])
+    open_page(page, lab, "#/")
+    page.wait_for_selector(f"#latest-analyses a[data-key=a-{ids[-1]}]")
+    verdicts = {}
+    for aid_ in ids:
+        cell = page.locator(f"#latest-analyses tbody tr:has(a[data-key=a-{aid_}]) td").nth(5)
+        verdicts[aid_] = (cell.inner_text().strip(), cell.locator("[title]").first.get_attribute("title")
+                          if cell.locator("[title]").count() else None)
+    for k, aid_ in enumerate(ids):
+        text, title = verdicts[aid_]
+        if aid_ == odd:
+            assert text.startswith("inconclusive") and "pass" not in text, (aid_, text)
+            assert INCONCLUSIVE in title, title
+        elif k % 2:
+            assert text.startswith("fail") and "gx.N" in text, (k, aid_, text)
+        else:
+            assert text.startswith("pass") and f"vs {aid}" in text, (k, aid_, text)
+    shots(page, "overview-verdicts")
+
+    # the analysis page says the same, with the reason
+    nav(page, f"#/analyses/{odd}", "analysis")
+    box = page.locator("#baseline-comparison")
+    box.wait_for()
+    verdict = box.locator("[data-verdict]")
+    assert verdict.get_attribute("data-verdict") == "inconclusive"
+    assert "inconclusive" in verdict.inner_text() and INCONCLUSIVE in verdict.inner_text() and "pass" not in verdict.inner_text()
+    nav(page, f"#/analyses/{ids[1]}", "analysis")
+    page.wait_for_selector("#baseline-comparison [data-verdict=fail]")
+    assert "gx.N" in page.inner_text("#baseline-comparison")
+
+
 def test_compare_overlays_and_ratios(page, lab):
     aid, aid2 = need(lab, "aid"), need(lab, "aid2")
     open_page(page, lab, f"#/compare?ids={aid},{aid2}")
@@ -273,6 +344,70 @@ def test_compare_overlays_and_ratios(page, lab):
     page.wait_for_function("document.getElementById('plot-compare').data.some(t => t.meta.channel === 'ax')")
     page.wait_for_selector("#ratio-table tr[data-channel=ax][data-term=N]")
     shots(page, "compare")
+
+
+def test_a_12_hour_analysis_draws_fast_from_its_stored_curve(page, lab, tmp_path):
+    """The page of a 12 h analysis (the pipeline's result for a simulated 12 h, 200 Hz recording,
+    stored as the worker stores one) draws its plots within a few seconds, from the stored curve:
+    no request fetches the recording, though the run has a file the service would serve."""
+    lab.long_thread.join(300)
+    if "path" not in lab.long:
+        pytest.fail(f"making the 12 h result failed: {lab.long.get('error', 'timed out')}")
+    result = json.loads(lab.long["path"].read_text())
+    assert result["duration_s"] == pytest.approx(12 * 3600) and result["samples"] == 12 * 3600 * 200
+    assert all(len(ch["tau"]) >= 22 and len(ch["fit"]["tau"]) == 120 for ch in result["channels"].values())
+    rec = write_csv(tmp_path / "twelve-hours.csv", minutes=1, rate=100, seed=5)
+    with lab.client() as c:
+        with open(rec, "rb") as f:
+            r = c.post("/api/v1/runs/upload", files={"file": ("twelve-hours.csv", f)}, data={"device_id": str(lab.device["id"])})
+        assert r.status_code == 201, r.text
+        run_id = r.json()["id"]
+        aid = store_analysis(lab, run_id, result)
+        assert c.get(f"/api/v1/runs/{run_id}/file").status_code == 200  # there is a recording to fetch
+        stored = c.get(f"/api/v1/analyses/{aid}")
+    assert stored.json()["result"]["duration_s"] == pytest.approx(12 * 3600) and len(stored.content) > 100_000
+    lab.shared["aid12"] = aid
+
+    first = len(lab.requests)
+    page.add_init_script(f"localStorage.setItem('imunoise.token', {json.dumps(lab.token)})")
+    t0 = time.perf_counter()
+    page.goto(f"{lab.url}/#/analyses/{aid}")
+    page.wait_for_selector("main[data-page=analysis][data-ready=true][data-traces]", timeout=20_000)
+    seconds = time.perf_counter() - t0
+    assert seconds < 5.0, f"the plots of a 12 h analysis took {seconds:.1f} s"
+    for sensor, chans in CHANNELS.items():
+        traces = page.evaluate(TRACES, f"plot-{sensor}")
+        for c in chans:
+            by = {t["meta"]["kind"]: t for t in traces if t["meta"]["channel"] == c}
+            ch = result["channels"][c]
+            assert by["adev"]["x"] == pytest.approx(ch["tau"]) and by["adev"]["y"] == pytest.approx(ch["adev"])
+            assert by["fit"]["x"] == pytest.approx(ch["fit"]["tau"])
+    assert "12 h" in page.inner_text("#summary")
+    urls = lab.requests[first:]
+    assert any(u.endswith(f"/api/v1/analyses/{aid}") for u in urls), urls
+    assert not [u for u in urls if re.search(r"/api/v1/runs/\d+/file", u)], urls
+    print(f"12 h analysis ({len(stored.content)} bytes of JSON): plots drawn in {seconds:.2f} s")
+    shots(page, "analysis-12h")
+
+
+def test_compare_labels_name_device_date_and_temperature(page, lab):
+    aid, aid12 = need(lab, "aid"), need(lab, "aid12")
+    open_page(page, lab, f"#/compare?ids={aid},{aid12}")
+    page.wait_for_selector("#ratio-table")
+    with lab.client() as c:
+        run = c.get(f"/api/v1/runs/{c.get(f'/api/v1/analyses/{aid}').json()['run_id']}").json()
+    label = page.locator(f"#compare-picker label[data-analysis='{aid}']").inner_text()
+    started = dt.datetime.fromisoformat(run["started_at"] or run["created_at"])
+    date = (started if started.tzinfo else started.replace(tzinfo=dt.timezone.utc)).astimezone().strftime("%Y-%m-%d")
+    assert f"#{aid} static.csv" in label and "sim-imu" in label and date in label and "10 min" in label, label
+    assert "°C" not in label, label  # the recording had no temperature
+    # the 12 h recording warmed from 22 to 31 degC: its label gets the range once its result is in
+    page.wait_for_function(f"document.querySelector(\"#compare-picker label[data-analysis='{aid12}']\").innerText.includes('°C')")
+    label12 = page.locator(f"#compare-picker label[data-analysis='{aid12}']").inner_text()
+    assert "sim-imu" in label12 and "22.0 … 31.0 °C" in label12, label12
+    opt = page.locator(f"#compare-ref option[value='{aid12}']").inner_text()
+    assert "22.0 … 31.0 °C" in opt, opt
+    shots(page, "compare-labels")
 
 
 # -- schedules -----------------------------------------------------------------------------------
@@ -372,7 +507,44 @@ def test_calibration_results(page, lab, tmp_path):
     assert [len(b["x"]) for b in bars] == [poses, poses]
     assert bars[0]["y"] == pytest.approx([v * 1e3 / 9.80665 for v in doc["fit"]["residual_rms"]["accel_per_pose"]])
     assert page.locator("caption:has-text('Residuals per pose') + thead + tbody tr").count() == poses
+
+    # the temperature model of each sensor as tables with their units, not JSON
+    assert page.locator("#calibration-result pre").count() == 0
+    assert "reference_c" not in page.inner_text("#calibration-result")
+    for sensor, si, lab_unit, factor in (("accel", "m/s²/°C", "mg/°C", 1e3 / 9.80665), ("gyro", "rad/s/°C", "deg/h/°C", DEG_H)):
+        tm = doc[sensor]["temperature"]
+        box = page.locator(f".temperature-model[data-sensor={sensor}]")
+        text = box.inner_text()
+        assert "reference temperature" in text and f"{tm['reference_c']:.1f} °C" in text, text
+        lo, hi = tm["range_c"]
+        assert f"{lo:.1f} … {hi:.1f} °C" in text, text
+        coef = box.locator(".temperature-coefficients table")
+        heads = coef.locator("thead th").all_inner_texts()
+        assert heads[:3] == ["axis", f"coefficient ± σ ({si})", f"({lab_unit})"], heads
+        rows = coef.locator("tbody tr").all_inner_texts()
+        assert len(rows) == 3
+        for i, row in enumerate(rows):
+            cells = row.split("\t")
+            c, sc = tm["polynomial"]["coefficients"][i][0], tm["sigma"]["coefficients"][i][0]
+            assert cells[0] == "xyz"[i], cells
+            assert number(cells[1].split(" ± ")[0]) == pytest.approx(c, rel=6e-3), (cells, c)
+            assert number(cells[2].split(" ± ")[0]) == pytest.approx(c * factor, rel=6e-3), (cells, c)
+            assert number(cells[2].split(" ± ")[1]) == pytest.approx(sc * factor, rel=0.05), (cells, sc)
+        lut = box.locator(".temperature-lut table")
+        assert lut.locator("thead th").first.inner_text() == "T (°C)"
+        assert f"x ({si.split('/°C')[0]})" in lut.locator("thead").inner_text()
+        lut_rows = lut.locator("tbody tr").all_inner_texts()
+        assert len(lut_rows) == len(tm["lut"]["temperature_c"]) >= 5
+        first = lut_rows[0].split("\t")
+        assert number(first[0]) == pytest.approx(tm["lut"]["temperature_c"][0], rel=5e-3), first
+        assert number(first[1]) == pytest.approx(tm["lut"]["offset"][0][0], rel=6e-3), first
     shots(page, "calibration")
+    # no table of the page is clipped at either width (the residuals once were at 800 px)
+    for w in (1280, 800):
+        page.set_viewport_size({"width": w, "height": 900})
+        page.wait_for_timeout(200)
+        assert not clipped_tables(page, "#calibration-result"), (w, clipped_tables(page, "#calibration-result"))
+    page.set_viewport_size({"width": 1280, "height": 900})
 
     bad = tmp_path / "not-a-calibration.json"
     bad.write_text(json.dumps({"schema": "imunoise.analysis/1"}))
