@@ -6,8 +6,10 @@
   seed's Eq. 11-12 and write ``imunoise.calibration/1``;
 - ``imunoise calibrate apply DATA CAL.json -o OUT``: corrected data (Eq. 15-16, or 17-18 for the
   simplified model) in any format the writers write;
-- ``imunoise calibrate simulate OUT --protocol hand|tumble|ferraris|turntable``: a simulated
-  calibration recording with its poses / rotations files and its truth, to try the above.
+- ``imunoise calibrate simulate OUT --protocol hand|tumble|ferraris|turntable [--rest S] [--move S]
+  [--terms-scale K] [--gyro-range RAD_S] ...``: a simulated calibration recording with its poses /
+  rotations files and its truth, to try the above (``imunoise simulate`` writes static recordings
+  for the noise analysis).
 
 SI inside and in CAL.json; the printed summary adds human units, labelled.
 """
@@ -84,16 +86,42 @@ def register(sub) -> None:
                         "table, linear interpolation, held at its ends)")
     a.set_defaults(run=run_apply)
 
-    m = s.add_parser("simulate", help="write a simulated calibration recording (with its poses/rotations files and truth)")
+    m = s.add_parser(
+        "simulate",
+        help="write a simulated calibration recording with motion (with its poses/rotations files and truth)",
+        description="A simulated calibration recording: rests joined by hand-like rotations, a tumble test, the "
+                    "Ferraris protocol or a turntable, through the preset's full error model (seed Eq. 11-12) and "
+                    "noise terms, with OUT's poses / rotations files and its truth beside it.",
+        epilog="For a static recording (the IMU lying still, for the noise analysis) use imunoise simulate OUT "
+               "(see imunoise simulate --help).",
+    )
     m.add_argument("output", help="recording to write (format from the extension, e.g. cal.csv)")
     m.add_argument("--protocol", choices=PROTOCOLS, default="hand",
                    help="hand: rests by hand; tumble: six faces twice; ferraris: imucal's protocol; turntable: spins at known rates")
     m.add_argument("--poses", type=int, default=18, help="rests for --protocol hand (default 18)")
+    m.add_argument("--rest", type=float, default=3.0, metavar="S", help="length of each rest, s (default 3)")
+    m.add_argument("--move", type=float, default=2.0, metavar="S",
+                   help="length of each motion between rests, s (default 2; shorter is faster: a move by A rad "
+                        "peaks at about 1.9 A / S rad/s, 3 rad/s for a half turn in 2 s)")
+    m.add_argument("--turn", type=float, default=4.0, metavar="S",
+                   help="length of each 360-degree turn of --protocol ferraris, s (default 4)")
+    m.add_argument("--spin", type=float, default=10.0, metavar="S",
+                   help="length of each spin of --protocol turntable, s (default 10, ramps of 1 s included)")
+    m.add_argument("--spin-rate", type=float, default=1.0, metavar="RAD_S",
+                   help="turntable rate, rad/s (default 1)")
     m.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz (default 100)")
     m.add_argument("--preset", default="bmi088", help="IMU preset of analysis.simulate (default bmi088)")
+    m.add_argument("--terms-scale", type=float, default=1.0, metavar="K",
+                   help="multiply the preset's deterministic terms (bias, scale, misalignment, g-sensitivity, "
+                        "temperature coefficients) by K (default 1; 0: noise only)")
+    m.add_argument("--gyro-range", type=float, default=None, metavar="RAD_S",
+                   help="gyro full scale, rad/s: readings beyond it are clipped (default: the preset's, none)")
+    m.add_argument("--accel-range", type=float, default=None, metavar="M_S2",
+                   help="accelerometer full scale, m/s^2 (default: the preset's, none)")
     m.add_argument("--seed", type=int, default=1)
     m.add_argument("--temperature", nargs=2, type=float, default=None, metavar=("START", "END"),
-                   help="temperature ramp over the recording, degC (a thermal run is a --protocol tumble with a ramp)")
+                   help="temperature ramp over the recording, degC (a thermal run is a --protocol tumble with a ramp "
+                        "and long rests, e.g. --rest 40)")
     m.set_defaults(run=run_simulate)
     p.set_defaults(run=lambda args: (p.print_help(sys.stderr), 2)[1])
 
@@ -273,16 +301,32 @@ def run_simulate(args) -> int:
     from analysis.simulate import motion
     from analysis.simulate.model import preset
 
+    for name in ("rest", "move", "turn", "spin", "rate"):
+        v = getattr(args, name)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"--{name} must be > 0, got {v:g}")
+    for name in ("gyro_range", "accel_range"):
+        v = getattr(args, name)
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {v:g}")
+    if not (np.isfinite(args.spin_rate) and args.spin_rate != 0):
+        raise ValueError(f"--spin-rate must be non-zero, got {args.spin_rate:g}")
+    if not (np.isfinite(args.terms_scale) and args.terms_scale >= 0):
+        raise ValueError(f"--terms-scale must be >= 0, got {args.terms_scale:g}")
+    if args.protocol == "hand" and args.poses < 2:
+        raise ValueError(f"--poses must be at least 2, got {args.poses}")
     rng = np.random.default_rng(args.seed)
-    model = preset(args.preset)
+    model = _scaled_model(preset(args.preset), args.terms_scale, args.gyro_range, args.accel_range)
+    rest, move = args.rest, args.move
     if args.protocol == "hand":
-        segs = motion.pose_sequence(motion.hand_poses(args.poses, rng), rest_s=3.0, move_s=2.0, rng=rng)
+        segs = motion.pose_sequence(motion.hand_poses(args.poses, rng), rest_s=rest, move_s=move, rng=rng)
     elif args.protocol == "tumble":
-        segs = motion.pose_sequence(np.concatenate([motion.TUMBLE_FACES] * 2), rest_s=3.0, move_s=2.0, rng=rng)
+        segs = motion.pose_sequence(np.concatenate([motion.TUMBLE_FACES] * 2), rest_s=rest, move_s=move, rng=rng)
     elif args.protocol == "ferraris":
-        segs = motion.ferraris_sequence(rng=rng)
+        segs = motion.ferraris_sequence(rest_s=rest, move_s=move, turn_s=args.turn, rng=rng)
     else:
-        segs = motion.turntable_sequence(1.0, rng=rng)
+        segs = motion.turntable_sequence(args.spin_rate, rest_s=rest, spin_s=args.spin, ramp_s=min(1.0, args.spin / 4),
+                                         move_s=move, rng=rng)
     rec = motion.motion_recording(segs, args.rate, model, seed=rng,
                                   temperature=tuple(args.temperature) if args.temperature else None)
     out = write(rec, args.output)
@@ -313,5 +357,25 @@ def run_simulate(args) -> int:
     tf = Path(f"{base}.truth.json")
     tf.write_text(json.dumps({k: truth[k] for k in ("accel", "gyro", "gravity", "model", "segments")}, indent=1))
     files.append(str(tf))
-    print("wrote " + ", ".join(files))
+    print(f"wrote {', '.join(files)} ({len(rec.t)} samples, {rec.t[-1] - rec.t[0] + 1 / args.rate:.1f} s at "
+          f"{args.rate:g} Hz, {len(ups)} rests)")
     return 0
+
+
+def _scaled_model(model, k: float, gyro_range: float | None, accel_range: float | None):
+    """``model`` with its deterministic terms times ``k`` and the full scales given (None: kept)."""
+    from dataclasses import replace
+
+    out = {}
+    for sensor, fs in (("gyro", gyro_range), ("accel", accel_range)):
+        s = getattr(model, sensor)
+        kw = dict(b=s.b * k, S=s.S * k, M=s.M * k, G=s.G * k, T=s.T * k)
+        if fs is not None:
+            kw["range"] = float(fs)
+        out[sensor] = replace(s, **kw)
+    name = model.name
+    if k != 1:
+        name += f" (deterministic terms x {k:g})"
+    if gyro_range is not None or accel_range is not None:
+        name += " (full scale set)"
+    return replace(model, name=name, **out)

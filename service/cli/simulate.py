@@ -11,6 +11,10 @@ The recording is written in any format the writers write (``--format`` or OUT's 
 ``OUT.truth.json``. Noise-term overrides are SI: ``--gyro-N`` rad/s/sqrt(Hz), ``--gyro-B`` rad/s,
 ``--gyro-K`` rad/s^2/sqrt(Hz), ``--gyro-Q`` rad, ``--gyro-R`` rad/s^2; ``--accel-*`` the same with
 m/s in place of rad.
+
+This writes a static recording (the IMU lying still, for the noise analysis). For a calibration
+recording (rests joined by hand-like rotations, a tumble test, the Ferraris protocol, a turntable)
+with its poses, rotations and truth files, use ``imunoise calibrate simulate OUT --protocol ...``.
 """
 
 from __future__ import annotations
@@ -41,8 +45,13 @@ def _simserial():
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
-        help="write a simulated IMU recording with known noise terms (or stream one on a serial pty)",
+        help="write a simulated static IMU recording with known noise terms (or stream one on a serial pty); "
+             "calibration recordings with motion: 'imunoise calibrate simulate'",
         description=__doc__.split("\n\n")[0],
+        epilog="This writes a static recording (the IMU lying still, for the noise analysis). For a calibration "
+               "recording with motion (rests joined by rotations: --protocol hand, tumble, ferraris, turntable), "
+               "with its poses, rotations and truth files, use: imunoise calibrate simulate OUT --protocol ... "
+               "(see imunoise calibrate simulate --help).",
     )
     p.add_argument("out", nargs="?", metavar="OUT", help="output file (or directory for --format euroc)")
     p.add_argument("--duration", type=float, default=None, metavar="S", help="length, s (default 3600)")
