@@ -120,11 +120,26 @@ def run(seeds: int, presets: list[str], rate: float = 100.0, progress=True) -> d
             # paired: the same seed's error ratio, ours / theirs (removes most of the seed-to-seed spread)
             ours = next(m for m in acc if m.startswith("ours"))
             res[key]["_paired"] = {
-                m: {k: float(np.median(np.asarray(acc[ours][k]) / np.maximum(np.asarray(acc[m][k]), 1e-300)))
-                    for k in UNITS}
+                m: {k: _paired(np.asarray(acc[ours][k]), np.asarray(acc[m][k])) for k in UNITS}
                 for m in acc if not m.startswith("ours")
             }
     return res
+
+
+def _paired(ours: np.ndarray, theirs: np.ndarray, boot: int = 2000) -> dict:
+    """Median of the per-seed ratios ours / theirs, its 90 % bootstrap interval (percentile, seeds
+    resampled), and a two-sided sign test of "ours better on as many seeds as theirs"."""
+    from scipy.stats import binomtest
+
+    r = ours / np.maximum(theirs, 1e-300)
+    rng = np.random.default_rng(0)
+    meds = np.median(r[rng.integers(0, len(r), (boot, len(r)))], axis=1)
+    wins = int(np.sum(ours < theirs))
+    ties = int(np.sum(ours == theirs))
+    n = len(r) - ties
+    p = float(binomtest(wins, n).pvalue) if n > 0 else 1.0
+    return {"median": float(np.median(r)), "lo90": float(np.quantile(meds, 0.05)),
+            "hi90": float(np.quantile(meds, 0.95)), "ours_better": wins, "n": int(len(r)), "sign_p": p}
 
 
 def table(res: dict, seeds: int) -> str:
@@ -142,11 +157,16 @@ def table(res: dict, seeds: int) -> str:
                               for k in keys)
             lines.append(f"| {ds} | {m} | {vals} | {e['time_s']:.2f} |")
     lines += ["", "Paired comparison: median over the seeds of (our error / their error) on the same recording "
-              "(below 1: ours more accurate).", "",
-              "| dataset | ours vs | " + " | ".join(LABELS[k] for k in keys) + " |", "|" + "---|" * (len(keys) + 2)]
+              "(below 1: ours more accurate), [its 90 % bootstrap interval], and on how many seeds ours was the "
+              "more accurate, with the two-sided sign-test p (a p above 0.05 with the interval across 1 is a tie).",
+              "", "| dataset | ours vs | " + " | ".join(LABELS[k] for k in keys) + " |", "|" + "---|" * (len(keys) + 2)]
     for ds, methods in res.items():
         for m, e in methods.get("_paired", {}).items():
-            vals = " | ".join("n/a" if (k == "accel_full" and ds.endswith("/hand")) else f"{e[k]:.2f}" for k in keys)
+            vals = " | ".join(
+                "n/a" if (k == "accel_full" and ds.endswith("/hand"))
+                else f"{e[k]['median']:.2f} [{e[k]['lo90']:.2f}, {e[k]['hi90']:.2f}], {e[k]['ours_better']}/{e[k]['n']}"
+                     f" (p {e[k]['sign_p']:.2g})"
+                for k in keys)
             lines.append(f"| {ds} | {m} | {vals} |")
     return "\n".join(lines)
 

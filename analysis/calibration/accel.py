@@ -170,21 +170,20 @@ def fit_known_poses(
 
     r = solve_with(sem)
     tau2 = 0.0
-    if times is not None:  # the weighted estimate, its covariance under white noise + drift
-        t = np.asarray(times, float)
-        c, D = _corrected_and_derivs(r.x, f, form, simplified, E_m)
-        e, J = (c - g * u).ravel(), D.reshape(-1, len(r.x))
-        C = drift_cov(t)
-        q = reml(e, sem.ravel() ** 2, J, C)
-        r = with_drift(r, e, J, sem.ravel() ** 2, C, q)
-        tau2 = q * float(np.max(t)) / 3.0 if len(t) else 0.0
-    for _ in range(3 if times is None else 0):  # extra scatter per rest: a common variance (random effects)
+    for _ in range(3):  # extra scatter per rest: a common variance (random effects)
         c, _ = _corrected_and_derivs(r.x, f, form, simplified, E_m)
         t2 = excess_variance(c - g * u, sem**2 + tau2, r.dof)
         if t2 <= 0:
             break
         tau2 += t2
         r = solve_with(np.sqrt(sem**2 + tau2))
+    if times is not None:  # the estimate above, its covariance under white noise + drift
+        t = np.asarray(times, float)
+        c, D = _corrected_and_derivs(r.x, f, form, simplified, E_m)
+        e, J = (c - g * u).ravel(), D.reshape(-1, len(r.x))
+        C = drift_cov(t)
+        q = reml(e, sem.ravel() ** 2, J, C)
+        r = with_drift(r, e, J, (sem**2 + tau2).ravel(), C, q, var_white=sem.ravel() ** 2)
     out = _result(r, f, form, simplified, E_m, "known_poses", resid=lambda c: np.linalg.norm(c - g * u, axis=1))
     out.excess_sigma = float(np.sqrt(tau2))
     return out
@@ -252,7 +251,15 @@ def fit_unknown_poses(
 
     r = solve_with(sem)
     tau2 = 0.0
-    if times is not None:  # the weighted estimate, its covariance under white noise + drift
+    for _ in range(3):  # extra scatter per rest: a common variance (random effects)
+        c, _ = _corrected_and_derivs(r.x, f, form, simplified, E_m)
+        uc = c / np.linalg.norm(c, axis=1, keepdims=True)
+        t2 = excess_variance(np.linalg.norm(c, axis=1) - g, np.sum((uc * sem) ** 2, axis=1) + tau2, r.dof)
+        if t2 <= 0:
+            break
+        tau2 += t2
+        r = solve_with(np.sqrt(sem**2 + tau2))
+    if times is not None:  # the estimate above, its covariance under white noise + drift
         t = np.asarray(times, float)
         c, D = _corrected_and_derivs(r.x, f, form, simplified, E_m)
         nc = np.linalg.norm(c, axis=1)
@@ -261,16 +268,7 @@ def fit_unknown_poses(
         var = np.sum((uc * sem) ** 2, axis=1)
         C = drift_cov(t, directions=uc)
         q = reml(e, var, J, C)
-        r = with_drift(r, e, J, var, C, q)
-        tau2 = q * float(np.max(t)) / 3.0 if len(t) else 0.0
-    for _ in range(3 if times is None else 0):  # extra scatter per rest: a common variance (random effects)
-        c, _ = _corrected_and_derivs(r.x, f, form, simplified, E_m)
-        uc = c / np.linalg.norm(c, axis=1, keepdims=True)
-        t2 = excess_variance(np.linalg.norm(c, axis=1) - g, np.sum((uc * sem) ** 2, axis=1) + tau2, r.dof)
-        if t2 <= 0:
-            break
-        tau2 += t2
-        r = solve_with(np.sqrt(sem**2 + tau2))
+        r = with_drift(r, e, J, np.sum((uc * np.sqrt(sem**2 + tau2)) ** 2, axis=1), C, q, var_white=var)
     out = _result(r, f, form, simplified, E_m, "unknown_poses", resid=lambda c: np.abs(np.linalg.norm(c, axis=1) - g))
     out.excess_sigma = float(np.sqrt(tau2))
     if not simplified:

@@ -131,13 +131,16 @@ def whitener(var: np.ndarray, C: np.ndarray, q: float) -> np.ndarray:
     return solve_triangular(L, np.eye(len(V)), lower=True)
 
 
-def with_drift(r, e: np.ndarray, J: np.ndarray, var: np.ndarray, C: np.ndarray, q: float):
+def with_drift(r, e: np.ndarray, J: np.ndarray, var: np.ndarray, C: np.ndarray, q: float,
+               var_white: np.ndarray | None = None):
     """A weighted-least-squares result with its covariance under white noise plus drift.
 
     The estimate stays the weighted least squares one (weights ``1 / var``: what the accuracy
     benchmarks measure); its covariance becomes the sandwich
-    ``(A^T A)^-1 A^T (I + q D^-1/2 C D^-1/2) A (A^T A)^-1`` with ``A = D^-1/2 J``, ``D = diag(var)``,
-    scaled by the residual variance factor under the model when that exceeds 1.
+    ``(A^T A)^-1 A^T D^-1/2 V D^-1/2 A (A^T A)^-1`` with ``A = D^-1/2 J``, ``D = diag(var)`` the
+    weights used and ``V = diag(var_white) + q C`` the model's covariance of the residuals
+    (``var_white`` defaults to ``var``), scaled by the residual variance factor under the model
+    when that exceeds 1.
 
     Parameters
     ----------
@@ -156,16 +159,17 @@ def with_drift(r, e: np.ndarray, J: np.ndarray, var: np.ndarray, C: np.ndarray, 
     import dataclasses
 
     sd = np.sqrt(np.maximum(np.asarray(var, float), 1e-300))
+    vw = sd**2 if var_white is None else np.maximum(np.asarray(var_white, float), 1e-300)
     A = np.asarray(J, float) / sd[:, None]
     cn = np.linalg.norm(A, axis=0)
     cn[cn == 0] = 1.0
     As = A / cn
     P = np.linalg.pinv(As.T @ As)
-    B = q * (np.asarray(C, float) / np.outer(sd, sd))
-    cov = (P + P @ (As.T @ B @ As) @ P) / np.outer(cn, cn)
+    V = np.diag(vw) + q * np.asarray(C, float)
+    B = V / np.outer(sd, sd)
+    cov = (P @ (As.T @ B @ As) @ P) / np.outer(cn, cn)
     dof = r.dof
     if dof > 0:
-        V = np.diag(sd**2) + q * np.asarray(C, float)
         chi2 = float(np.asarray(e) @ np.linalg.solve(V, np.asarray(e)))
         s2 = chi2 / dof
     else:

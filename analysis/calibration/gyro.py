@@ -109,23 +109,22 @@ def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensit
     chi2 = float(np.sum(r.residuals**2))
     pval = _chi2.sf(chi2, r.dof) if r.dof > 0 else 1.0
     tau2 = 0.0
-    if times is not None:
-        # the weighted estimate, its covariance under white noise + a random walk of the bias
-        # (one intensity for the three axes, by REML; analysis.calibration.drift)
-        t = np.asarray(times, float)
-        J0r = J0.reshape(-1, p)
-        e = w.ravel() + J0r @ r.x
-        C = drift_cov(t)
-        q = reml(e, sem.ravel() ** 2, J0r, C)
-        r = with_drift(r, e, J0r, sem.ravel() ** 2, C, q)
-        tau2 = q * (float(np.max(t)) if len(t) else 0.0) / 3.0  # drift variance about its start, run average
-    for _ in range(3 if times is None else 0):  # a common extra variance per rest (random effects, lsq.excess_variance)
+    for _ in range(3):  # a common extra variance per rest (random effects, lsq.excess_variance)
         e = w - r.x[:3] - (f @ r.x[3:].reshape(3, 3).T if g_sensitivity else 0.0)
         t2 = excess_variance(e, sem**2 + tau2, r.dof)
         if t2 <= 0:
             break
         tau2 += t2
         r = solve_with(np.sqrt(sem**2 + tau2))
+    if times is not None:
+        # the estimate above, its covariance under white noise + a random walk of the bias
+        # (one intensity for the three axes, by REML; analysis.calibration.drift)
+        t = np.asarray(times, float)
+        J0r = J0.reshape(-1, p)
+        e = w.ravel() + J0r @ r.x
+        C = drift_cov(t)
+        q = reml(e, sem.ravel() ** 2, J0r, C)
+        r = with_drift(r, e, J0r, (sem**2 + tau2).ravel(), C, q, var_white=sem.ravel() ** 2)
     b = r.x[:3]
     G = r.x[3:].reshape(3, 3) if g_sensitivity else np.zeros((3, 3))
     sG = r.sigma[3:].reshape(3, 3) if g_sensitivity else np.zeros((3, 3))
