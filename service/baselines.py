@@ -11,9 +11,12 @@ verdict.
 Each term's ``status``:
 
 - ``pass`` / ``fail``: both sides have a value; the change is within / beyond the threshold;
+- ``bounded``: the baseline has a value and the new analysis only a 95 % upper limit (common for
+  Q and R), and that limit is within the threshold above the baseline value: the term cannot have
+  grown beyond it, a pass;
 - ``missing``: the baseline has a value and the new analysis has none (its fit failed, the term
-  is only an upper limit now, the channel was not analysed): a failure, since what the baseline
-  pinned down can no longer be checked;
+  is only an upper limit above the threshold, the channel was not analysed): a failure, since what
+  the baseline pinned down can no longer be checked;
 - ``n/a``: the baseline has no value (or zero) for the term: there is nothing to compare with.
 
 The verdict ``passed`` is False when any term failed or is missing, True when at least one term
@@ -80,6 +83,11 @@ def compare(result: dict[str, Any], baseline: dict[str, Any], thresholds: dict[s
             change, reason = None, None
             if b is None:
                 status, reason = "n/a", "the baseline has no value for this term"
+            elif v is None and hi_n is not None and tn.get("status") == "upper_limit" and b > 0 \
+                    and hi_n <= b * (1.0 + th[term]):
+                status = "bounded"
+                reason = f"the new analysis has only an upper limit, {hi_n:.4g}, within the threshold above the baseline"
+                compared += 1
             elif v is None:
                 status, reason = "missing", _lacks(tn, present)
             elif b == 0.0:

@@ -119,6 +119,22 @@ def test_baseline_term_missing_from_the_new_analysis_fails():
     assert v["passed"] is True and v["channels"]["gx"]["K"]["status"] == "n/a"
 
 
+def test_baseline_term_now_only_an_upper_limit_is_bounded_or_missing():
+    """Q and R are often only upper limits: a limit within the threshold above the baseline value
+    is a pass ('bounded': the term cannot have grown beyond it); a higher limit is 'missing'."""
+    base = _res(N=1.0, R=2.0)
+
+    def new(hi):
+        return {"channels": {"gx": {"terms": {
+            "N": {"value": 1.0, "lo": 0.9, "hi": 1.1},
+            "R": {"value": None, "lo": 0.0, "hi": hi, "status": "upper_limit", "reason": "not resolved"}}}}}
+
+    v = compare(new(3.5), base, None)  # R threshold 100 %: up to 4.0
+    assert v["passed"] is True and v["channels"]["gx"]["R"]["status"] == "bounded" and v["compared"] == 2, v
+    v = compare(new(5.0), base, None)
+    assert v["passed"] is False and v["missing"] == ["gx.R"], v
+
+
 @pytest.mark.parametrize("schema, base", [
     ("AnalysisCreate", {"run_id": 1}),
     ("RunStart", {"device_id": 1, "analyse": True}),
