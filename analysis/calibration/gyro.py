@@ -281,11 +281,54 @@ def fit_motion(
             out.append(Wr @ ((Ry - db) @ Ti.T - Rw).ravel())
         return np.concatenate(out)
 
+    # Jacobian: the known-angle and known-rate residuals are linear in T^-1, so analytic
+    # (dT^-1/dtheta = -T^-1 (dT/dtheta) T^-1, dT/ds_j = e_j e_j^T, dT/dm_k = E_k); the gravity
+    # residuals go through the integrated attitude and are differentiated numerically (forward
+    # differences of the same residual function, step 1e-7)
+    dT = [np.outer(np.eye(3)[j], np.eye(3)[j]) for j in range(3)] + list(E_m)
+
+    def jac(x):
+        s_, mm_ = split(x)
+        db = x[nT:] if rate_bias else 0.0
+        Ti = np.linalg.inv(build_T(s_, mm_, form))
+        dTi = [-Ti @ D @ Ti for D in dT]
+        blocks = []
+        if grav:
+            def g_res(xx):
+                si, mi = split(xx)
+                q = integrate_batch(Y @ np.linalg.inv(build_T(si, mi, form)).T, DT)
+                return (np.einsum("kij,kj->ki", B1, qrotate(qconj(q), U0)) / sig_g[:, None]).ravel()
+
+            g0 = g_res(x)
+            Jg = np.zeros((g0.size, p))
+            for i in range(nT):
+                xp = x.copy()
+                h = 1e-7 * max(1.0, abs(x[i]))
+                xp[i] += h
+                Jg[:, i] = (g_res(xp) - g0) / h
+            blocks.append(Jg)
+        if ang:
+            Ja = np.zeros((len(ang) * 3, p))
+            for i, D in enumerate(dTi):
+                Ja[:, i] = ((Iy @ D.T) / sig_a[:, None]).ravel()
+            blocks.append(Ja)
+        if rates:
+            Jr_ = np.zeros((len(rates) * 3, p))
+            for i, D in enumerate(dTi):
+                Jr_[:, i] = Wr @ ((Ry - db) @ D.T).ravel()
+            if rate_bias:
+                for a in range(3):
+                    e = np.zeros((len(rates), 3))
+                    e[:, a] = -1.0
+                    Jr_[:, nT + a] = Wr @ (e @ Ti.T).ravel()
+            blocks.append(Jr_)
+        return np.concatenate(blocks)
+
     hint = (
         f" ({len(grav)} rotation(s) between rests, {len(ang)} known angle(s), {len(rates)} known rate(s); "
         "rotate about all three axes, with axes that are not vertical)"
     )
-    r = solve(fun, np.zeros(p), names, jac="2-point", what="gyroscope scale and misalignment", hint=hint,
+    r = solve(fun, np.zeros(p), names, jac=jac, what="gyroscope scale and misalignment", hint=hint,
               max_sigma=MAX_SIGMA)
     s, mm = split(r.x)
     M = build_T(np.zeros(3), mm, form) - np.eye(3)
