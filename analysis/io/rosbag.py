@@ -178,7 +178,7 @@ def _read_open(p: Path, reader, topic, time, progress, *, ros2: bool) -> Recordi
         if not topics:
             raise InputError(p, f"no sensor_msgs/Imu topic; the file holds: {_describe(conns)}")
         if len(topics) > 1:
-            raise InputError(p, f"several sensor_msgs/Imu topics: {_describe(imu)}; choose one with the reader option topic=NAME")
+            raise InputError(p, f"several sensor_msgs/Imu topics: {_describe(imu)}; choose one with --topic NAME (reader option topic=NAME)")
         chosen = imu
         topic = topics[0]
     expected = sum(c.msgcount for c in chosen)
