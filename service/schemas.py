@@ -302,10 +302,11 @@ class TermChange(BaseModel):
     change: float | None = Field(description="value / baseline - 1.")
     threshold: float
     overlap: bool | None = Field(description="The two 95 % intervals overlap.")
-    status: Literal["pass", "fail", "missing", "n/a"] = Field(
-        description="pass/fail: |change| within/beyond the threshold; missing: the baseline has a value and the new "
-                    "analysis none (a failure); n/a: the baseline has no value to compare with.")
-    reason: str | None = Field(None, description="Why a term is missing or n/a.")
+    status: Literal["pass", "fail", "bounded", "missing", "n/a"] = Field(
+        description="pass/fail: |change| within/beyond the threshold; bounded: the new analysis has only a 95 % upper "
+                    "limit, within the threshold above the baseline value (a pass); missing: the baseline has a value "
+                    "and the new analysis none (a failure); n/a: the baseline has no value to compare with.")
+    reason: str | None = Field(None, description="Why a term is bounded, missing or n/a.")
 
 
 class Comparison(BaseModel):

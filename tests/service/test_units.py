@@ -131,6 +131,9 @@ def test_baseline_term_now_only_an_upper_limit_is_bounded_or_missing():
 
     v = compare(new(3.5), base, None)  # R threshold 100 %: up to 4.0
     assert v["passed"] is True and v["channels"]["gx"]["R"]["status"] == "bounded" and v["compared"] == 2, v
+    from service.schemas import Comparison  # what the route answers with must accept it
+
+    assert Comparison(analysis_id=2, baseline_analysis_id=1, device_id=None, **v).channels["gx"]["R"].status == "bounded"
     v = compare(new(5.0), base, None)
     assert v["passed"] is False and v["missing"] == ["gx.R"], v
 
