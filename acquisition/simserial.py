@@ -153,11 +153,15 @@ class SimSerial:
             os.close(fd)
 
     def _unplug(self) -> None:
-        # let the reader take what was sent (up to 0.3 s): closing a pty discards unread bytes, and
-        # the counts in stats() are meant to be exact; a real unplug may lose them
-        end = time.monotonic() + 0.3
+        # let the reader take what was sent (up to 2 s; a loaded machine's reader can take more than
+        # 0.3 s, and a frame then lost here made an exact test flaky): closing a pty discards unread
+        # bytes, and the counts in stats() are meant to be exact; a real unplug may lose them, and
+        # what is still unread then is counted (bytes_discarded_at_unplug)
+        end = time.monotonic() + 2.0
         while self._master is not None and self._reader_present() and self._unread() and time.monotonic() < end:
             time.sleep(0.002)
+        if self._master is not None and self._reader_present():
+            self._stats["bytes_discarded_at_unplug"] = self._stats.get("bytes_discarded_at_unplug", 0) + self._unread()
         if self._master is not None:
             os.close(self._master)
             self._master = None
