@@ -34,14 +34,9 @@ import numpy as np  # noqa: E402
 from acquisition import DeviceConfig, Recorder  # noqa: E402
 from acquisition.simserial import SimSerial  # noqa: E402
 from acquisition.timebase import Timebase  # noqa: E402
+from bench.bench_acquire import rss_kb  # noqa: E402
 
 
-def rss_kb() -> int:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    return -1
 
 
 def main(argv=None) -> int:
