@@ -37,6 +37,11 @@ from .protocols import PROTOCOLS
 GPS_EPOCH_OFFSET = 1_400_000_000.0  # an arbitrary GPS time (s) for MIP timestamps
 
 
+#: after a reader opens the port, frames are held back (counted unread) this long: its open is
+#: still configuring the port and would flush them (see SimSerial.run)
+SETTLE_S = 0.2
+
+
 class SimSerial:
     """A simulated IMU streaming ``protocol`` frames on a pty.
 
@@ -294,6 +299,7 @@ class SimSerial:
             time.sleep(0.2)
         t0 = time.monotonic()
         k = 0
+        was_present, settle_until = self._reader_present(), 0.0
         plugs = list(self.disconnect_at)
         speed = self.speed if self.speed > 0 else math.inf
         while not self._stop.is_set():
@@ -334,6 +340,15 @@ class SimSerial:
                 continue
             self._drain_input()
             present = self._reader_present()
+            # a reader that has just opened the port is still configuring it (pyserial's open
+            # flushes the input queue after tcsetattr): frames written then would vanish after being
+            # counted as sent. Like a device whose host is not listening yet, hold them back as
+            # unread for SETTLE_S after the port is opened again.
+            if present and not was_present:
+                settle_until = now + SETTLE_S
+            was_present = present
+            if present and now < settle_until:
+                present = False
             out, kinds = [], []
             while k < due:
                 st["frames"] += 1
