@@ -17,7 +17,7 @@ from sqlalchemy.orm import Session
 from service import db
 from service.config import settings
 from service.models import Token
-from service.schemas import ID_MAX
+from service.schemas import ID_MAX, Error
 from service.security import lookup
 
 #: an id in a path / an optional id in a query / a list offset (within the database's int range)
@@ -67,3 +67,11 @@ def read_access(session: SessionDep, creds: CredsDep) -> Token | None:
 
 WriteAccess = Depends(write_access)
 ReadAccess = Depends(read_access)
+
+#: the statuses the two guards can answer, declared once per router (every API router has ReadAccess;
+#: its write routes WriteAccess): in /openapi.json beside each route's own
+AUTH_RESPONSES = {
+    401: {"model": Error, "description": "No token, or an unknown or revoked one (every write; reads too with "
+                                         "IMUNOISE_AUTH=all)."},
+    403: {"model": Error, "description": "A read-only token on a request that changes data."},
+}

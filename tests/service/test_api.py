@@ -228,7 +228,7 @@ def test_errors_are_json_with_detail(srv, c):
 
 def test_openapi_declares_the_error_statuses_routes_return(srv, c):
     """Each status a route raises (itself or through the helpers it calls) is declared in
-    /openapi.json with the Error body; auth's 401/403, common to all writes, aside."""
+    /openapi.json with the Error body; and every API route declares auth's 401 and 403."""
     import inspect
     import re
 
@@ -258,6 +258,11 @@ def test_openapi_declares_the_error_statuses_routes_return(srv, c):
             if raised - declared:
                 missing.append(f"{method} {route.path}: {sorted(raised - declared)}")
     assert not missing, missing
+    undeclared = [f"{m} {p}" for p, ops in spec.items() if p.startswith("/api/v1/") and p != "/api/v1/health"
+                  for m, op in ops.items() if not {"401", "403"} <= set(op["responses"])]
+    assert not undeclared, undeclared
+    assert spec["/api/v1/runs"]["get"]["responses"]["401"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/Error"}
     # and the behaviour behind one of them: a disabled schedule cannot be run
     dev = c.post("/api/v1/devices", json={"name": "oas-imu", "port": "/dev/null", "protocol": "csv"}, headers=srv.auth).json()
     sch = c.post("/api/v1/schedules", json={"name": "off", "device_id": dev["id"], "at": "22:00", "duration_s": 60,

@@ -8,7 +8,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, HTMLResponse
 from sqlalchemy import select
 
-from service.api.deps import PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
+from service.api.deps import AUTH_RESPONSES, PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
 from service.api.routes._util import check_read_options, get_or_404, runtime_or_503
 from service.baselines import compare
 from service.config import settings
@@ -17,7 +17,7 @@ from service.models import Analysis, Baseline, Run
 from service.schemas import AnalysisCreate, AnalysisOut, AnalysisSummary, Comparison, Created, Error
 from service.security import inside
 
-router = APIRouter(prefix="/analyses", tags=["analyses"], dependencies=[ReadAccess])
+router = APIRouter(prefix="/analyses", tags=["analyses"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 E404 = {404: {"model": Error}}
 E409 = {409: {"model": Error}}
 

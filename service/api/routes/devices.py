@@ -8,13 +8,13 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 
-from service.api.deps import PathId, Offset, ReadAccess, SessionDep, WriteAccess
+from service.api.deps import AUTH_RESPONSES, PathId, Offset, ReadAccess, SessionDep, WriteAccess
 from service.api.routes._util import get_or_404
 from service.config import settings
 from service.models import Analysis, Baseline, Device, Run
 from service.schemas import BaselineOut, BaselineSet, DeviceCreate, DeviceOut, DeviceStatus, DeviceUpdate, Error
 
-router = APIRouter(prefix="/devices", tags=["devices"], dependencies=[ReadAccess])
+router = APIRouter(prefix="/devices", tags=["devices"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 E404 = {404: {"model": Error}}
 
 
@@ -194,7 +194,7 @@ def delete_baseline(device_id: PathId, session: SessionDep):
     return Response(status_code=204)
 
 
-baselines_router = APIRouter(prefix="/baselines", tags=["baselines"], dependencies=[ReadAccess])
+baselines_router = APIRouter(prefix="/baselines", tags=["baselines"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 
 
 @baselines_router.get("", response_model=list[BaselineOut])

@@ -22,7 +22,7 @@ from typing import Any
 from fastapi import APIRouter, Query
 from pydantic import BaseModel, Field
 
-from service.api.deps import PathId, ReadAccess, SessionDep
+from service.api.deps import AUTH_RESPONSES, PathId, ReadAccess, SessionDep
 from service.api.routes._util import get_or_404
 from service.api.routes.devices import port_message
 from service.engine import NotAvailable, io_formats, load
@@ -34,7 +34,7 @@ CHANNELS = ("gx", "gy", "gz", "ax", "ay", "az")
 HISTORY_S = 600  # keep ten minutes of one-second points per device
 PERIOD_S = 1.0
 
-router = APIRouter(tags=["dashboard"], dependencies=[ReadAccess])
+router = APIRouter(tags=["dashboard"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 
 
 class LiveHistory:

@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from service import uploads
-from service.api.deps import PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
+from service.api.deps import AUTH_RESPONSES, PathId, QueryId, Offset, ReadAccess, SessionDep, WriteAccess
 from service.api.routes._util import check_read_options, get_or_404, runtime_or_503
 from service.config import settings
 from analysis.errors import ImunoiseError
@@ -22,7 +22,7 @@ from service.schemas import ID_MAX, Error, RunOut, RunStart
 from service.security import inside, safe_filename
 
 log = logging.getLogger("imunoise.api")
-router = APIRouter(prefix="/runs", tags=["runs"], dependencies=[ReadAccess])
+router = APIRouter(prefix="/runs", tags=["runs"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 E404 = {404: {"model": Error}}
 
 UPLOAD_BODY = {

@@ -3,13 +3,13 @@ from __future__ import annotations
 from fastapi import APIRouter, HTTPException, Query, Response
 from sqlalchemy import select
 
-from service.api.deps import PathId, Offset, ReadAccess, SessionDep, WriteAccess
+from service.api.deps import AUTH_RESPONSES, PathId, Offset, ReadAccess, SessionDep, WriteAccess
 from service.api.routes._util import check_read_options, get_or_404
 from service.models import Device, Schedule, ScheduleRun
 from service.scheduling import cron_of, trigger
 from service.schemas import Error, ScheduleCreate, ScheduleOut, ScheduleRunOut, ScheduleUpdate
 
-router = APIRouter(prefix="/schedules", tags=["schedules"], dependencies=[ReadAccess])
+router = APIRouter(prefix="/schedules", tags=["schedules"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 E404 = {404: {"model": Error}}
 E422 = {422: {"model": Error}}
 
