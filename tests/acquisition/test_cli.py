@@ -223,4 +223,8 @@ def test_simulate_serial_subcommand(tmp_path, capsys):
     rest, _ = p.communicate(timeout=20)
     st = json.loads(rest.strip().splitlines()[-1])
     c = manifest(run)["counters"]
-    assert rc == 0 and c["frames_ok"] == st["sent"] > 80 and c["checksum_errors"] == st["corrupted"]
+    # at most one frame may fall into the reader's open (pyserial flushes the port after configuring
+    # it; the simulator waits 0.2 s for that, which a loaded machine has exceeded once in a CI run)
+    lost = (st["sent"] + st["corrupted"]) - (c["frames_ok"] + c["checksum_errors"])
+    assert rc == 0 and c["frames_ok"] > 80 and 0 <= lost <= 1, (c, st)
+    assert c["frames_ok"] <= st["sent"] and c["checksum_errors"] <= st["corrupted"], (c, st)
