@@ -268,7 +268,7 @@ def fit_unknown_poses(
         var = np.sum((uc * sem) ** 2, axis=1)
         C = drift_cov(t, directions=uc)
         q = reml(e, var, J, C)
-        r = with_drift(r, e, J, np.sum((uc * np.sqrt(sem**2 + tau2)) ** 2, axis=1), C, q, var_white=var)
+        r = with_drift(r, e, J, var + tau2, C, q, var_white=var)  # the weights used: |uc| = 1
     out = _result(r, f, form, simplified, E_m, "unknown_poses", resid=lambda c: np.abs(np.linalg.norm(c, axis=1) - g))
     out.excess_sigma = float(np.sqrt(tau2))
     if not simplified:

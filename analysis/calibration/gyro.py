@@ -33,7 +33,7 @@ import numpy as np
 from analysis import chi2 as _chi2
 from analysis.calibration._common import AXES, CalibrationError
 from analysis.calibration.drift import drift_cov, reml, with_drift
-from analysis.calibration.lsq import LsqResult, excess_variance, solve
+from analysis.calibration.lsq import LsqResult, _fd_jac, excess_variance, solve
 from analysis.calibration.model import build_T, mis_basis, mis_names
 from analysis.calibration.rotation import integrate_batch, qconj, qrotate, rotvec_increments
 
@@ -266,15 +266,20 @@ def fit_motion(
     def split(x):
         return x[:3], x[3:nT]
 
+    def grav_res(th):
+        """Gravity-direction residuals of the motions for ``th = (S_g, m)`` (``x[:nT]``)."""
+        Ti = np.linalg.inv(build_T(th[:3], th[3:nT], form))
+        q = integrate_batch(Y @ Ti.T, DT)
+        pred = qrotate(qconj(q), U0)  # R^T u0
+        return (np.einsum("kij,kj->ki", B1, pred) / sig_g[:, None]).ravel()
+
     def fun(x):
         s, mm = split(x)
         db = x[nT:] if rate_bias else 0.0
         Ti = np.linalg.inv(build_T(s, mm, form))
         out = []
         if grav:
-            q = integrate_batch(Y @ Ti.T, DT)
-            pred = qrotate(qconj(q), U0)  # R^T u0
-            out.append((np.einsum("kij,kj->ki", B1, pred) / sig_g[:, None]).ravel())
+            out.append(grav_res(x[:nT]))
         if ang:
             out.append(((Iy @ Ti.T - A) / sig_a[:, None]).ravel())
         if rates:
@@ -294,18 +299,9 @@ def fit_motion(
         dTi = [-Ti @ D @ Ti for D in dT]
         blocks = []
         if grav:
-            def g_res(xx):
-                si, mi = split(xx)
-                q = integrate_batch(Y @ np.linalg.inv(build_T(si, mi, form)).T, DT)
-                return (np.einsum("kij,kj->ki", B1, qrotate(qconj(q), U0)) / sig_g[:, None]).ravel()
-
-            g0 = g_res(x)
+            g0 = grav_res(x[:nT])
             Jg = np.zeros((g0.size, p))
-            for i in range(nT):
-                xp = x.copy()
-                h = 1e-7 * max(1.0, abs(x[i]))
-                xp[i] += h
-                Jg[:, i] = (g_res(xp) - g0) / h
+            Jg[:, :nT] = _fd_jac(grav_res, x[:nT], g0)  # the turntable's bias offset does not enter
             blocks.append(Jg)
         if ang:
             Ja = np.zeros((len(ang) * 3, p))
