@@ -39,6 +39,13 @@ def _two_sum(a, b):
 
 
 @njit(cache=True, nogil=True)
+def _dd_add(hi, lo, q):
+    """The double-double ``(hi, lo)`` plus the double ``q``, renormalised (two TwoSums)."""
+    s, e = _two_sum(hi, q)
+    return _two_sum(s, lo + e)
+
+
+@njit(cache=True, nogil=True)
 def _block_sum(y, a, b, sh):
     """sum_{a <= r < b} (y[r] - sh) in eight interleaved lanes (memory speed, unlike one chain)."""
     a0 = 0.0
@@ -91,8 +98,7 @@ def _sum_blocks(y, a, b, sh, acc):
             if nb:
                 acc[2] += nb
                 continue
-        s, e = _two_sum(hi, q)
-        hi, lo = _two_sum(s, lo + e)
+        hi, lo = _dd_add(hi, lo, q)
     acc[0] = hi
     acc[1] = lo
     return 0
@@ -144,8 +150,7 @@ def _integrate_blocks(y, a, b, sh, hl, dt, x):
             for r in range(k, e_):
                 q += y[r] - sh
                 x[r + 1] = dt * (hi + (lo + q))
-        s, e = _two_sum(hi, q)
-        hi, lo = _two_sum(s, lo + e)
+        hi, lo = _dd_add(hi, lo, q)
     hl[0] = hi
     hl[1] = lo
     return 0
