@@ -59,6 +59,17 @@ def _timed(cmd, **kw) -> tuple[float, subprocess.CompletedProcess]:
     return time.perf_counter() - t, r
 
 
+class _Failed(Exception):
+    """A timed command exited non-zero (its stderr is the message)."""
+
+
+def _timed_ok(cmd) -> tuple[float, subprocess.CompletedProcess]:
+    dt, r = _timed(cmd)
+    if r.returncode:
+        raise _Failed(r.stderr)
+    return dt, r
+
+
 def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tuple[Path, Path, Path]:
     from analysis import io
     from analysis.simulate import static_recording
@@ -113,37 +124,22 @@ def main(argv=None) -> int:
         pq, csv, snappy = make_files(directory, args.hours, args.rate)
         out = directory / "out.json"
         exe = _imunoise()
-        t_pq, t_csv, t_sn, t_base, base = [], [], [], [], None
-        for k in range(args.runs):  # alternating, so a slow spell of the machine hits all three
-            dt, r = _timed([exe, "analyze", str(pq), "--json", str(out), "-q"])
-            if r.returncode:
-                print(r.stderr, file=sys.stderr)
-                return 1
-            t_pq.append(dt)
-            doc = json.loads(out.read_text())
-            taus = doc["channels"]["gx"]["tau"]
-            dt, r = _timed([exe, "analyze", str(csv), "--json", str(out), "-q"])
-            if r.returncode:
-                print(r.stderr, file=sys.stderr)
-                return 1
-            t_csv.append(dt)
-            dt, r = _timed([exe, "analyze", str(snappy), "--json", str(out), "-q"])
-            if r.returncode:
-                print(r.stderr, file=sys.stderr)
-                return 1
-            t_sn.append(dt)
-            dt, r = _timed([sys.executable, "-c", BASELINE, str(csv), str(args.rate), json.dumps(taus)])
-            if r.returncode:
-                print(r.stderr, file=sys.stderr)
-                return 1
-            t_base.append(dt)
-            b = json.loads(r.stdout.strip().splitlines()[-1])
-            if base is None or dt == min(t_base):
-                base = b
-            print(f"run {k + 1}/{args.runs}: Parquet {t_pq[-1]:.2f} s, CSV {t_csv[-1]:.2f} s, baseline {t_base[-1]:.2f} s",
-                  flush=True)
-        all_runs = {"parquet": t_pq, "snappy": t_sn, "csv": t_csv, "baseline": t_base}
-        t_pq, t_sn, t_csv, t_base = (statistics.median(v) for v in (t_pq, t_sn, t_csv, t_base))
+        ours = {"parquet": pq, "csv": csv, "snappy": snappy}
+        runs = {name: [] for name in (*ours, "baseline")}
+        taus, base = None, None
+        for k in range(args.runs):  # alternating, so a slow spell of the machine hits all of them
+            for name, path in ours.items():
+                runs[name].append(_timed_ok([exe, "analyze", str(path), "--json", str(out), "-q"])[0])
+                if taus is None:
+                    taus = json.loads(out.read_text())["channels"]["gx"]["tau"]
+            dt, r = _timed_ok([sys.executable, "-c", BASELINE, str(csv), str(args.rate), json.dumps(taus)])
+            runs["baseline"].append(dt)
+            if base is None or dt == min(runs["baseline"]):
+                base = json.loads(r.stdout.strip().splitlines()[-1])
+            print(f"run {k + 1}/{args.runs}: Parquet {runs['parquet'][-1]:.2f} s, CSV {runs['csv'][-1]:.2f} s, "
+                  f"baseline {dt:.2f} s", flush=True)
+        all_runs = {k: runs[k] for k in ("parquet", "snappy", "csv", "baseline")}
+        t_pq, t_sn, t_csv, t_base = (statistics.median(v) for v in all_runs.values())
         # same numbers: allantools' second tau against ours
         doc = json.loads(out.read_text())
         ours_dev = doc["channels"]["gx"]["adev"][1]
@@ -165,6 +161,9 @@ def main(argv=None) -> int:
         ok = t_base / t_pq >= 10.0 and t_base / t_csv >= 1.0 and agree < 1e-9
         print(f"\ngoals (Parquet >= 10x, CSV >= 1x, same numbers): {'met' if ok else 'NOT met'}")
         return 0 if ok else 1
+    except _Failed as e:
+        print(e, file=sys.stderr)
+        return 1
     finally:
         if tmp is not None:
             tmp.cleanup()
