@@ -314,8 +314,9 @@ _SWITCH_INTERVAL_DEFAULT = __import__("sys").getswitchinterval()
 class _WarmUp:
     """Imports the numeric modules and loads their compiled kernels in a helper thread.
 
-    That is ~0.6 s of Python (numba's start-up, ~20 kernels from numba's on-disk cache,
-    scipy.special) that needs no data. It overlaps the reading of the file (readers spend most of
+    That is ~0.5 s of Python (numba's start-up, its BLAS probe made cheap by
+    :mod:`analysis._numba_start`; ~20 kernels from numba's on-disk cache; scipy.special) that
+    needs no data. It overlaps the reading of the file (readers spend most of
     their time outside the GIL: Arrow decoding Parquet, numpy copying) and then the first numeric
     steps, which run in ``nogil`` kernels: the kernels are loaded in the order the pipeline needs
     them (checks, deviation, fit) and scipy.special, first needed for the confidence intervals,
@@ -342,11 +343,15 @@ class _WarmUp:
     def _run(self):
         import sys
 
+        from analysis import _numba_start
+
         try:
+            _numba_start.preload()  # numba's BLAS probe without all of scipy.linalg (0.15-0.25 s)
             from analysis.noise import _kernels as check_kernels
             from analysis.noise import checks  # noqa: F401
 
-            check_kernels.warm_up()
+            check_kernels.warm_up()  # the first kernel: numba's target starts here
+            _numba_start.release()
             from analysis.deviation import kernels as dev_kernels
             from analysis.noise import fit
 
@@ -358,6 +363,7 @@ class _WarmUp:
         except Exception:  # noqa: BLE001 - only a head start; the real calls report errors
             pass
         finally:
+            _numba_start.release()
             sys.setswitchinterval(self._interval)
 
     def join(self):
