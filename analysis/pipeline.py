@@ -346,17 +346,17 @@ class _WarmUp:
         from analysis import _numba_start
 
         try:
-            _numba_start.preload()  # numba's BLAS probe without all of scipy.linalg (0.15-0.25 s)
+            _numba_start.preload()  # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s)
             from analysis.noise import _kernels as check_kernels
             from analysis.noise import checks  # noqa: F401
 
             check_kernels.warm_up()  # the first kernel: numba's target starts here
-            _numba_start.release()
             from analysis.deviation import kernels as dev_kernels
             from analysis.noise import fit
 
             dev_kernels.warm_up()
-            fit.warm_up()
+            fit.warm_up()  # its pseudo-inverse calls LAPACK
+            _numba_start.release()
             from analysis import chi2
 
             chi2.warm_up()

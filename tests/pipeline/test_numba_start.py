@@ -1,4 +1,4 @@
-"""analysis._numba_start: numba's BLAS probe answered early, and nothing left behind.
+"""analysis._numba_start: numba's BLAS and LAPACK found early, and nothing left behind.
 
 Each case runs in a fresh interpreter (the point is what a new process imports).
 """
@@ -23,18 +23,24 @@ def test_preload_spares_scipy_linalg_and_a_later_import_is_whole():
         from analysis import _numba_start as s
         assert s.preload()
         blas = sys.modules["scipy.linalg.cython_blas"]
-        from analysis.noise import _kernels
+        lapack = sys.modules["scipy.linalg.cython_lapack"]
+        from analysis.noise import _kernels, fit
         _kernels.warm_up()                     # numba's target starts: its BLAS probe ran
+        fit.warm_up()                          # a kernel calling LAPACK (np.linalg.svd) loaded
         assert "numba.np.arraymath" in sys.modules
-        assert "scipy.linalg" not in sys.modules, "the probe imported all of scipy.linalg"
+        assert "scipy.linalg" not in sys.modules, "numba imported all of scipy.linalg"
         s.release()
         assert "scipy.linalg.cython_blas" not in sys.modules
+        assert "scipy.linalg.cython_lapack" not in sys.modules
         import numba
         a = np.random.default_rng(1).random((30, 30))
-        dot = numba.njit(lambda x, y: np.dot(x, y))   # BLAS through numba still works
+        dot = numba.njit(lambda x, y: np.dot(x, y))   # BLAS and LAPACK through numba still work
+        svals = numba.njit(lambda x: np.linalg.svd(x)[1])
         assert np.allclose(dot(a, a), a @ a)
+        assert np.allclose(svals(a), np.linalg.svd(a)[1])
         import scipy.linalg
-        assert scipy.linalg.cython_blas is blas        # the same module, as the package's attribute
+        assert scipy.linalg.cython_blas is blas        # the same modules, as the package's attributes
+        assert scipy.linalg.cython_lapack is lapack
         assert np.allclose(scipy.linalg.solve(a, a), np.eye(30))
         print("ok")
     """)
@@ -47,9 +53,10 @@ def test_scipy_linalg_imported_while_preloaded_gets_its_attribute():
         from analysis import _numba_start as s
         assert s.preload()
         blas = sys.modules["scipy.linalg.cython_blas"]
+        lapack = sys.modules["scipy.linalg.cython_lapack"]
         import scipy.linalg
         s.release()
-        assert scipy.linalg.cython_blas is blas
+        assert scipy.linalg.cython_blas is blas and scipy.linalg.cython_lapack is lapack
         assert sys.modules["scipy.linalg.cython_blas"] is blas
         print("ok")
     """)
