@@ -5,9 +5,12 @@ columns are ignored (and listed in ``meta["ignored_columns"]``), the time may be
 in s or ``t_ns``/``timestamp_ns`` (integers, ns; or an Arrow timestamp column), float32 channels
 are widened to float64, ``temperature`` is read as ``temp``.
 
-Memory and speed: row group by row group (all columns of one group decoded in parallel by
-pyarrow), copied straight into one pre-faulted float64 buffer (:mod:`analysis._memory`): the peak
-is the result plus one row group, never the whole Arrow table next to its NumPy copy. The buffer
+Memory and speed: row group by row group into one pre-faulted float64 buffer
+(:mod:`analysis._memory`). Plain, uncompressed float64 chunks without nulls (what :func:`write`
+and acquisition write) are read from the file straight into it (:mod:`analysis.io._parquet_plain`,
+one ``preadv`` per chunk: 0.25 s for the 12 h bench file against 0.35-0.45 s through pyarrow);
+the other chunks are decoded by pyarrow (in parallel when compressed) and copied in: the peak is
+the result plus one row group, never the whole Arrow table next to its NumPy copy. The buffer
 is (c, n + 1) with channel j at ``[j, 1:]``: ``data`` is (n, c) with contiguous columns, each with
 a spare slot before it, so the deviation engine can integrate the phase in place when the caller
 owns the recording (``analysis.deviation.kernels.spare_slot_phase``; the pipeline does). Float columns are viewed through their Arrow buffers, not
@@ -15,6 +18,8 @@ owns the recording (``analysis.deviation.kernels.spare_slot_phase``; the pipelin
 """
 
 from __future__ import annotations
+
+import os
 
 import numpy as np
 
@@ -87,13 +92,90 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     # up beside the read (analysis.pipeline._WarmUp): measured 0.11 s of 1.5 s for the 12 h file
     col0 = pf.metadata.row_group(groups[0] if len(groups) else 0).column(0)
     threads = col0.compression not in ("UNCOMPRESSED", "NONE")
-    for g in groups:
+    # plain float64 chunks (what write() makes) go from the file straight into t/data/temp
+    # (analysis.io._parquet_plain); the rest, and any chunk it declines, through pyarrow
+    leaves = {}
+    for i in range(pf.metadata.num_columns):
+        sc = pf.schema.column(i)
+        if sc.path == sc.name:  # a top-level column, not a field of a nested one
+            leaves.setdefault(sc.name, (i, sc.max_definition_level, sc.max_repetition_level))
+    direct = {nm for nm in want if nm != tns and nm in leaves}
+    raw = _Raw(p) if direct and hasattr(os, "preadv") else None
+    try:
+        for g in groups:
+            pos = _row_group(path, pf, g, want, direct, raw, leaves, pos, threads, t, data, temp, ns,
+                             tcol, tns, tempcol, channels, _canon, as_float)
+    finally:
+        if raw is not None:
+            raw.close()
+    if pos != n:
+        raise InputError(path, f"row groups hold {pos} rows, the footer says {n}")
+    if tns is not None:
+        t = (ns - ns[0]).astype(np.float64) * 1e-9
+        del ns
+    _common.check_time(path, t, column=tcol or tns)
+    used = {tcol, tns, tempcol} | {low[c] for c in channels}
+    ignored = [nm for nm in names if nm not in used]
+    meta = {}
+    kv = pf.schema_arrow.metadata or {}
+    if b"imunoise" in kv:
+        import json
+
         try:
-            tab = pf.read_row_group(g, columns=want, use_threads=threads)
+            meta["file_meta"] = json.loads(kv[b"imunoise"])
+        except ValueError:
+            pass
+    return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
+
+
+class _Raw:
+    """The file as a descriptor and a read-only memory map (for analysis.io._parquet_plain)."""
+
+    def __init__(self, p):
+        import mmap
+
+        self.file = open(p, "rb", buffering=0)
+        self.fd = self.file.fileno()
+        self.map = mmap.mmap(self.fd, 0, access=mmap.ACCESS_READ)
+
+    def close(self):
+        self.map.close()
+        self.file.close()
+
+
+def _row_group(path, pf, g, want, direct, raw, leaves, pos, threads, t, data, temp, ns,
+               tcol, tns, tempcol, channels, _canon, as_float) -> int:
+    """Read row group ``g`` into the buffers from row ``pos``; returns the next row."""
+    import pyarrow as pa
+
+    from analysis.io import _parquet_plain
+
+    rg = pf.metadata.row_group(g)
+    k = rg.num_rows
+
+    def dest(name):
+        if name == tcol:
+            return t[pos:pos + k]
+        if name == tempcol:
+            return temp[pos:pos + k]
+        return data[pos:pos + k, channels.index(_canon[name])]
+
+    rest = []
+    for nm in want:
+        if nm in direct and pos + k <= len(data):
+            i, max_def, max_rep = leaves[nm]
+            col = rg.column(i)
+            if raw is not None and _parquet_plain.chunk_ok(col, max_def, max_rep) \
+                    and _parquet_plain.read_chunk(raw.map, raw.fd, col, max_def, dest(nm)):
+                continue
+        rest.append(nm)
+    if rest:
+        try:
+            tab = pf.read_row_group(g, columns=rest, use_threads=threads)
         except (pa.ArrowException, OSError) as e:
             raise InputError(path, f"unreadable row group {g}: {' '.join(str(e).split())[:150]}") from None
         k = tab.num_rows
-        for chunk_list, name in ((tab.column(nm).chunks, nm) for nm in want):
+        for chunk_list, name in ((tab.column(nm).chunks, nm) for nm in rest):
             q = pos
             for chunk in chunk_list:
                 m = len(chunk)
@@ -115,26 +197,8 @@ def read(path, *, _row_groups=None, **_) -> Recording:
                 else:
                     data[q:q + m, channels.index(_canon[name])] = as_float(chunk, name)
                 q += m
-        pos += k
         del tab
-    if pos != n:
-        raise InputError(path, f"row groups hold {pos} rows, the footer says {n}")
-    if tns is not None:
-        t = (ns - ns[0]).astype(np.float64) * 1e-9
-        del ns
-    _common.check_time(path, t, column=tcol or tns)
-    used = {tcol, tns, tempcol} | {low[c] for c in channels}
-    ignored = [nm for nm in names if nm not in used]
-    meta = {}
-    kv = pf.schema_arrow.metadata or {}
-    if b"imunoise" in kv:
-        import json
-
-        try:
-            meta["file_meta"] = json.loads(kv[b"imunoise"])
-        except ValueError:
-            pass
-    return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
+    return pos + k
 
 
 def write(rec: Recording, path, *, compression: str | None = None, row_group_size: int = 1 << 20, **_) -> None:
@@ -164,6 +228,26 @@ def write(rec: Recording, path, *, compression: str | None = None, row_group_siz
     except (TypeError, ValueError):
         pass
     if compression is None:
-        pq.write_table(table, path, compression="none", use_dictionary=False, row_group_size=row_group_size)
+        pq.write_table(table, path, compression="none", use_dictionary=False, row_group_size=row_group_size,
+                       **page_options(row_group_size))
     else:
         pq.write_table(table, path, compression=compression, row_group_size=row_group_size)
+
+
+def page_options(row_group_size: int = 1 << 20) -> dict:
+    """Data pages of a whole column chunk (up to 64 MiB) for plain uncompressed columns.
+
+    Why: Arrow cuts pages at 20 000 rows by default, so a 12 h, 200 Hz recording has ~3 000 pages
+    whose headers the fast reader (analysis.io._parquet_plain) parses in Python, beside the
+    analysis starting up; one page per chunk makes that ~60. Nothing is lost: the page index
+    only helps filtered reads, and every reader decodes a page this size (8 MiB per 2^20
+    rows). A pyarrow without ``max_rows_per_page`` gets only the byte limit.
+    """
+    import inspect
+
+    import pyarrow.parquet as pq
+
+    opts = {"data_page_size": 1 << 26}
+    if "max_rows_per_page" in inspect.signature(pq.ParquetWriter.__init__).parameters:
+        opts["max_rows_per_page"] = int(row_group_size)
+    return opts

@@ -1,0 +1,233 @@
+"""Plain, uncompressed float64 Parquet column chunks copied straight into a NumPy buffer.
+
+Why our own (pyarrow reads everything else): a column chunk that ``analysis.io.write`` makes
+(PLAIN encoding, no compression, no nulls) is, page by page, a short Thrift header, the
+definition levels (all 1) and the raw little-endian doubles. pyarrow decodes it into a freshly
+allocated Arrow buffer (the kernel zeroes those pages first), decodes the levels, and the
+reader then copies that buffer into its own array: for the 12 h, 200 Hz, 6-channel bench file
+(484 MB) 0.2 to 0.4 s of a 1.4 s analysis. Here the doubles go from the file into the
+destination with one ``readinto`` per page (the kernel copies from the page cache), and nothing
+else is allocated.
+
+Only what is certain is taken: physical type DOUBLE, codec UNCOMPRESSED, PLAIN values, no
+dictionary page, no repetition, no nulls (the chunk's statistics say 0, or the column is
+required), data pages v1 with RLE levels or v2 uncompressed. Every page header is checked
+(type, sizes, value count, encoding) and the values must add up to the row group's rows;
+anything else returns False before the destination is touched or, if found midway, after it
+was partly written (the caller then reads the chunk with pyarrow, which overwrites it).
+
+Page layout from the Apache Parquet format specification (parquet.thrift: PageHeader,
+DataPageHeader, DataPageHeaderV2; Encodings.md: PLAIN, RLE levels with a 4-byte length prefix
+in v1 pages) and the Thrift compact protocol specification (Apache Thrift,
+doc/specs/thrift-compact-protocol.md).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import sys
+
+import numpy as np
+
+# parquet.thrift enums
+DATA_PAGE, INDEX_PAGE, DICTIONARY_PAGE, DATA_PAGE_V2 = 0, 1, 2, 3
+PLAIN, RLE = 0, 3
+
+# Thrift compact protocol element types
+_STOP, _TRUE, _FALSE, _BYTE, _I16, _I32, _I64, _DOUBLE, _BINARY, _LIST, _SET, _MAP, _STRUCT = range(13)
+
+
+class _Bad(Exception):
+    """Not a page we read ourselves (or not a well-formed one)."""
+
+
+class _Reader:
+    """Thrift compact protocol, just what a PageHeader needs: ints, bools, structs; the rest skipped."""
+
+    def __init__(self, buf: bytes):
+        self.b, self.i = buf, 0
+
+    def byte(self) -> int:
+        if self.i >= len(self.b):
+            raise _Bad("header runs past the bytes read")
+        v = self.b[self.i]
+        self.i += 1
+        return v
+
+    def varint(self) -> int:
+        shift = out = 0
+        while True:
+            c = self.byte()
+            out |= (c & 0x7F) << shift
+            if not c & 0x80:
+                return out
+            shift += 7
+            if shift > 63:
+                raise _Bad("varint too long")
+
+    def zigzag(self) -> int:
+        v = self.varint()
+        return (v >> 1) ^ -(v & 1)
+
+    def skip(self, t: int) -> None:
+        if t in (_TRUE, _FALSE):
+            return
+        if t == _BYTE:
+            self.byte()
+        elif t in (_I16, _I32, _I64):
+            self.varint()
+        elif t == _DOUBLE:
+            self.i += 8
+        elif t == _BINARY:
+            size = self.varint()  # (not `self.i += self.varint()`: that adds to the old i)
+            self.i += size
+        elif t in (_LIST, _SET):
+            h = self.byte()
+            size, et = h >> 4, h & 0x0F
+            if size == 15:
+                size = self.varint()
+            for _ in range(size):
+                self.skip(et)
+        elif t == _MAP:
+            size = self.varint()
+            if size:
+                kv = self.byte()
+                for _ in range(size):
+                    self.skip(kv >> 4)
+                    self.skip(kv & 0x0F)
+        elif t == _STRUCT:
+            self.struct(want=())
+        else:
+            raise _Bad(f"unknown Thrift type {t}")
+        if self.i > len(self.b):
+            raise _Bad("header runs past the bytes read")
+
+    def struct(self, want=None) -> dict:
+        """Fields as {id: value}: ints and bools kept, structs kept if their id is in ``want``."""
+        out, last = {}, 0
+        while True:
+            h = self.byte()
+            t = h & 0x0F
+            if t == _STOP:
+                return out
+            delta = h >> 4
+            fid = last + delta if delta else self.zigzag()
+            last = fid
+            if t in (_TRUE, _FALSE):
+                out[fid] = t == _TRUE
+            elif t in (_I16, _I32, _I64):
+                out[fid] = self.zigzag()
+            elif t == _BYTE:
+                out[fid] = self.byte()
+            elif t == _STRUCT and want is not None and fid in want:
+                out[fid] = self.struct(want=())
+            else:
+                self.skip(t)
+
+
+def _header(src, pos: int) -> tuple[dict, int]:
+    """The PageHeader at ``pos`` of ``src`` (the file, memory-mapped): ({field: value}, its length)."""
+    for size in (256, 4096, 1 << 16, 1 << 20):
+        buf = src[pos:pos + size]
+        r = _Reader(buf)
+        try:
+            # PageHeader: 1 type, 2 uncompressed_page_size, 3 compressed_page_size, 4 crc,
+            # 5 data_page_header, 7 dictionary_page_header, 8 data_page_header_v2
+            h = r.struct(want=(5, 8))
+            return h, r.i
+        except _Bad:
+            if len(buf) < size:  # the file ended: a real error, not a short read
+                raise
+    raise _Bad("page header over 1 MiB")
+
+
+def chunk_ok(col, max_def: int, max_rep: int) -> bool:
+    """Whether a column chunk (pyarrow ColumnChunkMetaData) is one this module reads."""
+    if col.physical_type != "DOUBLE" or col.compression not in ("UNCOMPRESSED", "NONE") or max_rep != 0 \
+            or max_def > 1 or col.has_dictionary_page or not set(col.encodings) <= {"PLAIN", "RLE", "BIT_PACKED"}:
+        return False
+    if max_def == 1:
+        st = col.statistics
+        if st is None or not st.has_null_count or st.null_count != 0:
+            return False
+    return True
+
+
+def _pages(src, col, max_def: int, n: int) -> list[tuple[int, int]] | None:
+    """``[(file offset of the values, number of values), ...]`` of a chunk's pages, or None."""
+    pos, end = col.data_page_offset, col.data_page_offset + col.total_compressed_size
+    out, q = [], 0
+    while pos < end:
+        h, hlen = _header(src, pos)
+        ptype, usize, csize = h.get(1), h.get(2), h.get(3)
+        if csize is None or usize is None or csize < 0 or csize != usize:
+            return None  # sizes missing, or a compressed page
+        body = pos + hlen
+        if ptype == DATA_PAGE:
+            d = h.get(5)
+            if not d or d.get(2) != PLAIN:
+                return None
+            nv, skip = d.get(1, -1), 0
+            if max_def == 1:  # RLE levels behind a 4-byte length (all 1: the chunk has no nulls)
+                if d.get(3) != RLE or body + 4 > end:
+                    return None
+                skip = 4 + struct.unpack("<i", src[body:body + 4])[0]
+        elif ptype == DATA_PAGE_V2:
+            d = h.get(8)
+            # DataPageHeaderV2: 1 num_values, 2 num_nulls, 3 num_rows, 4 encoding,
+            # 5 definition_levels_byte_length, 6 repetition_levels_byte_length, 7 is_compressed
+            # (is_compressed is moot: the chunk's codec is UNCOMPRESSED and csize == usize)
+            if not d or d.get(4) != PLAIN or d.get(2, -1) != 0 or d.get(6, 0) != 0:
+                return None
+            nv, skip = d.get(1, -1), d.get(5, 0)
+        elif ptype == INDEX_PAGE:
+            pos = body + csize
+            continue
+        else:
+            return None  # a dictionary page, or something unknown
+        if nv < 0 or q + nv > n or skip < 0 or csize - skip != 8 * nv:
+            return None
+        out.append((body + skip, nv))
+        q += nv
+        pos = body + csize
+    return out if (q == n and pos == end) else None
+
+
+def read_chunk(src, fd: int, col, max_def: int, dest: np.ndarray) -> bool:
+    """Copy a column chunk's doubles into ``dest`` (contiguous float64, one slot per row).
+
+    ``src`` is the file memory-mapped (the page headers are parsed from it), ``fd`` its
+    descriptor (the values are read with ``os.preadv``: one system call, one release of the GIL,
+    for the whole chunk, its headers read into a scratch buffer), ``col`` the chunk's metadata
+    (see :func:`chunk_ok`, which the caller has checked). False, and ``dest`` maybe partly
+    written, if a page is not as expected.
+    """
+    if dest.dtype != np.float64 or not dest.flags.c_contiguous or sys.byteorder != "little":
+        return False  # (Parquet stores little-endian doubles; a big-endian host leaves it to pyarrow)
+    try:
+        pages = _pages(src, col, max_def, len(dest))
+        if pages is None:
+            return False
+        view = memoryview(dest).cast("B")
+        start = col.data_page_offset
+        gaps = [off - (prev_off + 8 * prev_n) for (prev_off, prev_n), (off, _) in
+                zip([(start, 0)] + pages[:-1], pages)]
+        scratch = memoryview(bytearray(max(gaps + [1])))
+        bufs, q = [], 0
+        for gap, (_, nv) in zip(gaps, pages):
+            if gap:
+                bufs.append(scratch[:gap])
+            bufs.append(view[8 * q:8 * (q + nv)])
+            q += nv
+        pos = start
+        step = max(2, min(os.sysconf("SC_IOV_MAX") if hasattr(os, "sysconf") else 1024, 1024))
+        for k in range(0, len(bufs), step):
+            part = bufs[k:k + step]
+            want = sum(len(b) for b in part)
+            if os.preadv(fd, part, pos) != want:
+                return False
+            pos += want
+    except (_Bad, OSError, struct.error, ValueError):
+        return False
+    return True

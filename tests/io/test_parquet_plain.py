@@ -1,0 +1,215 @@
+"""analysis.io._parquet_plain: plain float64 chunks read without pyarrow's decoder.
+
+The oracle is pyarrow itself: every file is read twice, once through the direct path and once
+with it switched off, and the arrays must be identical bit for bit. Each case also asserts
+which path each chunk took, so a direct path that silently declines everything cannot pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from analysis import io
+from analysis.errors import InputError
+from analysis.io import _parquet_plain as pp
+from analysis.io import parquet as pqio
+from analysis.types import Recording
+
+N = 50_000
+
+
+def _table(n=N, seed=3, nullable=True, temp_nulls=False, extra=False, t_first=True):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 200.0 + 1234.5
+    cols = {"gx": rng.standard_normal(n) * 1e-3, "gy": rng.standard_normal(n) * 1e-3 + 0.01,
+            "gz": rng.standard_normal(n), "ax": rng.standard_normal(n) * 0.02,
+            "ay": -rng.standard_normal(n), "az": 9.81 + rng.standard_normal(n) * 1e-2}
+    temp = 25 + np.cumsum(rng.standard_normal(n)) * 1e-3
+    arrays = dict(cols)
+    arrays = {"t": t, **arrays} if t_first else {**arrays, "t": t}
+    tab = pa.table({k: pa.array(v) for k, v in arrays.items()})
+    if temp_nulls:
+        mask = np.zeros(n, dtype=bool)
+        mask[::97] = True
+        tab = tab.append_column("temp", pa.array(temp, mask=mask))
+    else:
+        tab = tab.append_column("temp", pa.array(temp))
+    if extra:
+        tab = tab.append_column("note", pa.array(["x"] * n))
+    if not nullable:
+        tab = tab.cast(pa.schema([pa.field(f.name, f.type, nullable=False) for f in tab.schema]))
+    return tab
+
+
+@pytest.fixture
+def count(monkeypatch):
+    """Counts the chunks the direct path took and declined."""
+    seen = {"direct": 0, "declined": 0}
+    real = pp.read_chunk
+
+    def spy(*a):
+        ok = real(*a)
+        seen["direct" if ok else "declined"] += 1
+        return ok
+
+    monkeypatch.setattr(pp, "read_chunk", spy)
+    return seen
+
+
+def _both(path, monkeypatch):
+    """(direct read, arrow-only read) of the same file."""
+    a = io.read(path)
+    with monkeypatch.context() as m:
+        m.setattr(pp, "read_chunk", lambda *a: False)
+        b = io.read(path)
+    return a, b
+
+
+def _same(a, b):
+    assert np.array_equal(a.t, b.t)
+    assert a.data.dtype == b.data.dtype == np.float64
+    assert np.array_equal(a.data, b.data, equal_nan=True)
+    assert a.channels == b.channels
+    assert (a.temp is None) == (b.temp is None)
+    if a.temp is not None:
+        assert np.array_equal(a.temp, b.temp, equal_nan=True)
+
+
+def test_io_write_files_go_direct_and_match_pyarrow(tmp_path, monkeypatch, count):
+    rec = Recording(np.arange(N) / 100.0, np.random.default_rng(0).standard_normal((N, 6)),
+                    temp=np.linspace(20, 30, N), source="sim")
+    p = tmp_path / "w.parquet"
+    io.write(rec, p, row_group_size=16_384)  # 4 row groups, one page per chunk
+    md = pq.ParquetFile(p).metadata
+    a, b = _both(p, monkeypatch)
+    assert count == {"direct": md.num_row_groups * 8, "declined": 0}  # t, 6 channels, temp
+    _same(a, b)
+    assert np.array_equal(a.data, rec.data) and np.array_equal(a.t, rec.t)
+
+
+@pytest.mark.parametrize("version", ["1.0", "2.0"])
+@pytest.mark.parametrize("nullable", [True, False])
+@pytest.mark.parametrize("rows_per_page", [None, 1000, 333])
+def test_page_layouts_match_pyarrow(tmp_path, monkeypatch, count, version, nullable, rows_per_page):
+    """Data pages v1 and v2, optional and required columns, one or many pages per chunk,
+    uneven row groups and page sizes, extra columns and another column order."""
+    p = tmp_path / "x.parquet"
+    kw = {"max_rows_per_page": rows_per_page} if rows_per_page else {}
+    pq.write_table(_table(nullable=nullable, extra=True, t_first=False), p, compression="none",
+                   use_dictionary=False, data_page_version=version, row_group_size=12_345, **kw)
+    a, b = _both(p, monkeypatch)
+    groups = pq.ParquetFile(p).metadata.num_row_groups
+    assert count == {"direct": 8 * groups, "declined": 0}
+    _same(a, b)
+
+
+def test_checksums_and_page_index_are_fine(tmp_path, monkeypatch, count):
+    p = tmp_path / "crc.parquet"
+    pq.write_table(_table(), p, compression="none", use_dictionary=False, write_page_checksum=True,
+                   write_page_index=True, max_rows_per_page=4096)
+    a, b = _both(p, monkeypatch)
+    assert count["direct"] == 8 and count["declined"] == 0
+    _same(a, b)
+
+
+@pytest.mark.parametrize("how", ["snappy", "dictionary", "float32", "no_statistics", "temp_nulls"])
+def test_what_it_does_not_read_goes_to_pyarrow(tmp_path, monkeypatch, count, how):
+    p = tmp_path / f"{how}.parquet"
+    tab = _table(temp_nulls=how == "temp_nulls")
+    kw = {"compression": "none", "use_dictionary": False}
+    if how == "snappy":
+        kw = {"compression": "snappy", "use_dictionary": False}
+    elif how == "dictionary":
+        kw = {"compression": "none", "use_dictionary": True}
+    elif how == "float32":
+        tab = tab.cast(pa.schema([pa.field(f.name, pa.float32()) if f.name != "t" else f for f in tab.schema]))
+    elif how == "no_statistics":
+        kw["write_statistics"] = False
+    pq.write_table(tab, p, **kw)
+    a, b = _both(p, monkeypatch)
+    _same(a, b)
+    # float32: only t is float64; no statistics: no null count, so nulls cannot be ruled out
+    direct = {"snappy": 0, "dictionary": 0, "float32": 1, "no_statistics": 0, "temp_nulls": 7}[how]
+    assert count["direct"] == direct
+    if how == "temp_nulls":
+        assert np.isnan(a.temp[::97]).all() and np.isfinite(a.temp[1::97]).all()
+
+
+def test_a_damaged_page_header_is_declined_then_reported(tmp_path, monkeypatch, count):
+    p = tmp_path / "bad.parquet"
+    pq.write_table(_table(), p, compression="none", use_dictionary=False)
+    col = pq.ParquetFile(p).metadata.row_group(0).column(1)  # gx
+    raw = bytearray(p.read_bytes())
+    raw[col.data_page_offset] = 0xFF  # the page header's first field byte: not Thrift any more
+    p.write_bytes(bytes(raw))
+    with pytest.raises(InputError) as e:
+        io.read(p)
+    assert "bad.parquet" in str(e.value)
+    assert count["declined"] >= 1
+
+
+def test_a_page_with_the_wrong_value_count_is_declined(tmp_path):
+    """The sizes in the headers must add up to the chunk: a chunk shorter than its rows is not read."""
+    p = tmp_path / "x.parquet"
+    pq.write_table(_table(n=1000), p, compression="none", use_dictionary=False)
+    pf = pq.ParquetFile(p)
+    col = pf.metadata.row_group(0).column(1)
+    dest = np.zeros(1001)  # one more row than the chunk holds
+    with open(p, "rb", buffering=0) as f:
+        import mmap
+
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+            assert pp.chunk_ok(col, 1, 0)
+            assert not pp.read_chunk(m, f.fileno(), col, 1, dest)
+            ok = np.zeros(1000)
+            assert pp.read_chunk(m, f.fileno(), col, 1, ok)
+    assert np.array_equal(ok, pf.read(columns=["gx"]).column(0).to_numpy())
+
+
+def test_thrift_reader_skips_every_type():
+    """A struct holding each compact-protocol type, encoded by hand (the spec's rules)."""
+    def varint(v):
+        out = bytearray()
+        while True:
+            b = v & 0x7F
+            v >>= 7
+            out.append(b | (0x80 if v else 0))
+            if not v:
+                return bytes(out)
+
+    def zz(v):
+        return varint((v << 1) ^ (v >> 63))
+
+    buf = (bytes([0x15]) + zz(7)                      # field 1, i32 = 7
+           + bytes([0x18]) + varint(3) + b"abc"       # field 2, binary
+           + bytes([0x17]) + b"\x00" * 8              # field 3, double
+           + bytes([0x19, 0x35]) + zz(1) + zz(2) + zz(3)  # field 4, list<i32> of 3
+           + bytes([0x1B]) + varint(1) + bytes([0x58]) + zz(5) + varint(1) + b"k"  # field 5, map<i32,binary>
+           + bytes([0x11])                            # field 6, bool true
+           + bytes([0x1C, 0x15]) + zz(-4) + b"\x00"   # field 7, struct {1: i32 -4}
+           + bytes([0x06]) + zz(40) + zz(-(1 << 40))  # field 40 (long form: type byte, then the id), i64
+           + b"\x00")
+    r = pp._Reader(buf)
+    got = r.struct(want=(7,))
+    assert got == {1: 7, 6: True, 7: {1: -4}, 40: -(1 << 40)}
+    assert r.i == len(buf)
+
+
+def test_the_reader_module_uses_the_direct_path_for_its_own_files(tmp_path):
+    """analysis.io.write's page options: one page per chunk (pyarrow with max_rows_per_page)."""
+    opts = pqio.page_options(1 << 20)
+    assert opts["data_page_size"] >= 8 << 20
+    rec = Recording(np.arange(3000) / 100.0, np.ones((3000, 6)))
+    p = tmp_path / "one.parquet"
+    io.write(rec, p, row_group_size=1024)
+    if "max_rows_per_page" in opts:
+        with open(p, "rb", buffering=0) as f:
+            import mmap
+
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+                for g in range(pq.ParquetFile(p).metadata.num_row_groups):
+                    col = pq.ParquetFile(p).metadata.row_group(g).column(1)
+                    assert len(pp._pages(m, col, 1, col.num_values)) == 1
