@@ -61,9 +61,11 @@ _SAMPLES = ("gx", "gy", "gz", "ax", "ay", "az")
 
 
 def _parquet_options() -> dict:
+    from analysis.io.parquet import page_options  # one page per chunk: the reader's fast path
+
     other = [c for c in layout.COLUMNS if c not in _SAMPLES]
     return {"compression": {c: ("none" if c in _SAMPLES else "snappy") for c in layout.COLUMNS},
-            "use_dictionary": other}
+            "use_dictionary": other, **page_options(1 << 20)}
 
 
 def _why(e: OSError) -> str:

@@ -143,6 +143,10 @@ def run(args) -> int:
     # (~0.1 s of a 1 s command); frozen objects are skipped. Registered here so it runs first at
     # exit, when nothing is left to collect that matters (files are closed by then).
     atexit.register(gc.freeze)
+    # Importing numba and loading its kernels allocates about a million objects: at the default
+    # thresholds (700, 10, 10) the collector runs hundreds of times meanwhile, ~0.07 s of the
+    # benchmark's 1.4 s on the critical path. A one-shot command can collect less often.
+    gc.set_threshold(20_000, 20, 20)
 
     from analysis.errors import InputError
     from analysis.pipeline import analyze_path
