@@ -62,7 +62,6 @@ def read(path, *, _row_groups=None, **_) -> Recording:
         raise InputError(path, f"unknown columns: found {', '.join(names)}; expected t (s) or t_ns, "
                                f"{', '.join(CHANNELS)} (optional: temp)")
     tempcol = next((low[c] for c in TEMP if c in low), None)
-    _canon = {low[c]: c for c in channels}
     groups = range(pf.metadata.num_row_groups) if _row_groups is None else list(_row_groups)
     n = sum(pf.metadata.row_group(g).num_rows for g in groups)  # _row_groups: a part (io.describe)
     if n == 0:
@@ -86,28 +85,40 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     ns = np.empty(n, dtype=np.int64) if tns is not None else None
     data = _memory.empty((len(channels), n + 1))[:, 1:].T  # (n, c), contiguous columns with a spare slot
     temp = np.empty(n) if tempcol is not None else None
-    pos = 0
+    dests = {low[c]: data[:, j] for j, c in enumerate(channels)}  # column name -> where its rows go
+    dests.update({nm: a for nm, a in ((tcol, t), (tns, ns), (tempcol, temp)) if nm is not None})
+
+    def convert(name, chunk):
+        """One Arrow chunk of column ``name`` as the NumPy values its destination takes."""
+        if name == tns:
+            col = chunk
+            if pa.types.is_timestamp(col.type):
+                col = col.cast(pa.timestamp("ns")).cast(pa.int64())
+            elif not pa.types.is_integer(col.type):
+                raise InputError(path, f"expected integer nanoseconds, found {col.type}", column=name)
+            ci = col.cast(pa.int64())
+            if ci.null_count:
+                raise InputError(path, f"{ci.null_count} missing timestamp(s) (nulls)", column=name)
+            return np.frombuffer(ci.buffers()[1], dtype=np.int64, count=len(ci), offset=ci.offset * 8)
+        if name == tempcol and chunk.null_count:  # a device may not report temperature in every sample
+            return chunk.cast(pa.float64()).fill_null(float("nan")).to_numpy(zero_copy_only=False)
+        return as_float(chunk, name)
+
     # Arrow's decoding threads pay off for compressed pages; plain uncompressed ones (what
     # write() makes) are a copy, and the threads would only compete with the analysis starting
     # up beside the read (analysis.pipeline._WarmUp): measured 0.11 s of 1.5 s for the 12 h file
     col0 = pf.metadata.row_group(groups[0] if len(groups) else 0).column(0)
     threads = col0.compression not in ("UNCOMPRESSED", "NONE")
-    # plain float64 chunks (what write() makes) go from the file straight into t/data/temp
+    # plain float64 chunks (what write() makes) go from the file straight into their destination
     # (analysis.io._parquet_plain); the rest, and any chunk it declines, through pyarrow
-    leaves = {}
-    for i in range(pf.metadata.num_columns):
-        sc = pf.schema.column(i)
-        if sc.path == sc.name:  # a top-level column, not a field of a nested one
-            leaves.setdefault(sc.name, (i, sc.max_definition_level, sc.max_repetition_level))
-    direct = {nm for nm in want if nm != tns and nm in leaves}
-    raw = _Raw(p) if direct and hasattr(os, "preadv") else None
+    direct = _Direct(p, pf, [nm for nm in want if nm != tns]) if hasattr(os, "preadv") else None
+    pos = 0
     try:
         for g in groups:
-            pos = _row_group(path, pf, g, want, direct, raw, leaves, pos, threads, t, data, temp, ns,
-                             tcol, tns, tempcol, channels, _canon, as_float)
+            pos = _row_group(path, pf, g, pos, want, dests, convert, direct, threads)
     finally:
-        if raw is not None:
-            raw.close()
+        if direct is not None:
+            direct.close()
     if pos != n:
         raise InputError(path, f"row groups hold {pos} rows, the footer says {n}")
     if tns is not None:
@@ -128,74 +139,56 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
 
 
-class _Raw:
-    """The file as a descriptor and a read-only memory map (for analysis.io._parquet_plain)."""
+class _Direct:
+    """Plain float64 column chunks read from the file itself (:mod:`analysis.io._parquet_plain`)."""
 
-    def __init__(self, p):
+    def __init__(self, p, pf, names):
         import mmap
 
+        leaves = {}
+        for i in range(pf.metadata.num_columns):
+            sc = pf.schema.column(i)
+            if sc.path == sc.name:  # a top-level column, not a field of a nested one
+                leaves.setdefault(sc.name, (i, sc.max_definition_level, sc.max_repetition_level))
+        self.leaves = {nm: leaves[nm] for nm in names if nm in leaves}
         self.file = open(p, "rb", buffering=0)
         self.fd = self.file.fileno()
         self.map = mmap.mmap(self.fd, 0, access=mmap.ACCESS_READ)
+
+    def read(self, rg, name, dest) -> bool:
+        """Row group ``rg``'s chunk of column ``name`` into ``dest``; False if it is not one we read."""
+        from analysis.io import _parquet_plain
+
+        if name not in self.leaves or len(dest) != rg.num_rows:
+            return False
+        i, max_def, max_rep = self.leaves[name]
+        col = rg.column(i)
+        return _parquet_plain.chunk_ok(col, max_def, max_rep) \
+            and _parquet_plain.read_chunk(self.map, self.fd, col, max_def, dest)
 
     def close(self):
         self.map.close()
         self.file.close()
 
 
-def _row_group(path, pf, g, want, direct, raw, leaves, pos, threads, t, data, temp, ns,
-               tcol, tns, tempcol, channels, _canon, as_float) -> int:
-    """Read row group ``g`` into the buffers from row ``pos``; returns the next row."""
+def _row_group(path, pf, g, pos, want, dests, convert, direct, threads) -> int:
+    """Read row group ``g`` into ``dests`` (column name -> array) from row ``pos``; the next row."""
     import pyarrow as pa
-
-    from analysis.io import _parquet_plain
 
     rg = pf.metadata.row_group(g)
     k = rg.num_rows
-
-    def dest(name):
-        if name == tcol:
-            return t[pos:pos + k]
-        if name == tempcol:
-            return temp[pos:pos + k]
-        return data[pos:pos + k, channels.index(_canon[name])]
-
-    rest = []
-    for nm in want:
-        if nm in direct and pos + k <= len(data):
-            i, max_def, max_rep = leaves[nm]
-            col = rg.column(i)
-            if raw is not None and _parquet_plain.chunk_ok(col, max_def, max_rep) \
-                    and _parquet_plain.read_chunk(raw.map, raw.fd, col, max_def, dest(nm)):
-                continue
-        rest.append(nm)
+    rest = [nm for nm in want if direct is None or not direct.read(rg, nm, dests[nm][pos:pos + k])]
     if rest:
         try:
             tab = pf.read_row_group(g, columns=rest, use_threads=threads)
         except (pa.ArrowException, OSError) as e:
             raise InputError(path, f"unreadable row group {g}: {' '.join(str(e).split())[:150]}") from None
         k = tab.num_rows
-        for chunk_list, name in ((tab.column(nm).chunks, nm) for nm in rest):
+        for name in rest:
             q = pos
-            for chunk in chunk_list:
+            for chunk in tab.column(name).chunks:
                 m = len(chunk)
-                if name == tns:
-                    col = chunk
-                    if pa.types.is_timestamp(col.type):
-                        col = col.cast(pa.timestamp("ns")).cast(pa.int64())
-                    elif not pa.types.is_integer(col.type):
-                        raise InputError(path, f"expected integer nanoseconds, found {col.type}", column=name)
-                    ci = col.cast(pa.int64())
-                    if ci.null_count:
-                        raise InputError(path, f"{ci.null_count} missing timestamp(s) (nulls)", column=name)
-                    ns[q:q + m] = np.frombuffer(ci.buffers()[1], dtype=np.int64, count=m, offset=ci.offset * 8)
-                elif name == tcol:
-                    t[q:q + m] = as_float(chunk, name)
-                elif name == tempcol:  # a device may not report temperature in every sample: nulls -> NaN
-                    temp[q:q + m] = (chunk.cast(pa.float64()).fill_null(float("nan")).to_numpy(zero_copy_only=False)
-                                     if chunk.null_count else as_float(chunk, name))
-                else:
-                    data[q:q + m, channels.index(_canon[name])] = as_float(chunk, name)
+                dests[name][q:q + m] = convert(name, chunk)
                 q += m
         del tab
     return pos + k
