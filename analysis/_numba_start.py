@@ -45,8 +45,12 @@ def _path(short: str) -> str | None:
 def preload() -> bool:
     """Register ``scipy.linalg.cython_blas`` and ``cython_lapack`` before numba's target starts.
 
-    True if we did. Does nothing when numba's target is already initialised, when scipy.linalg
-    or one of the modules is already imported, or when a file is not where a scipy wheel puts it.
+    True if we did: the caller then owns the registration and must call :func:`release` (a
+    caller that got False must not). Does nothing when numba's target is already initialised,
+    when scipy.linalg or one of the modules is already imported, or when a file is not where a
+    scipy wheel puts it. Until :func:`release`, ``scipy.linalg`` imported by another thread
+    lacks the two attributes (``from scipy.linalg import cython_blas`` still works): call it
+    where nothing else imports scipy.linalg meanwhile.
     """
     with _lock:
         names = [f"scipy.linalg.{m}" for m in MODULES]
@@ -61,15 +65,16 @@ def preload() -> bool:
                     raise ImportError(short)
                 spec = importlib.util.spec_from_file_location(name, path)
                 mod = importlib.util.module_from_spec(spec)
-                sys.modules[name] = mod
-                spec.loader.exec_module(mod)
-                loaded[short] = mod
+                spec.loader.exec_module(mod)  # registered only once whole: no thread sees it half-made
+                if sys.modules.setdefault(name, mod) is mod:
+                    loaded[short] = mod
         except Exception:  # noqa: BLE001 - numba then imports them the usual way
-            for name in names:
-                sys.modules.pop(name, None)
+            for short, mod in loaded.items():
+                if sys.modules.get(f"scipy.linalg.{short}") is mod:
+                    del sys.modules[f"scipy.linalg.{short}"]
             return False
         _ours.update(loaded)
-        return True
+        return bool(loaded)
 
 
 def release() -> None:

@@ -331,9 +331,10 @@ class _WarmUp:
     # Parquet file makes about a hundred such calls. A short interval while both run bounds it.
     SWITCH_INTERVAL = 2e-4
 
-    def __init__(self):
+    def __init__(self, preload: bool = True):
         import sys
 
+        self._preload = preload  # analysis._numba_start (not while the caller imports scipy.linalg)
         # restored to the interpreter's own value (not the one found: several analyses may overlap)
         self._interval = _SWITCH_INTERVAL_DEFAULT
         sys.setswitchinterval(min(self._interval, self.SWITCH_INTERVAL))
@@ -345,8 +346,10 @@ class _WarmUp:
 
         from analysis import _numba_start
 
+        mine = False
         try:
-            _numba_start.preload()  # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s)
+            # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s)
+            mine = self._preload and _numba_start.preload()
             from analysis.noise import _kernels as check_kernels
             from analysis.noise import checks  # noqa: F401
 
@@ -356,14 +359,17 @@ class _WarmUp:
 
             dev_kernels.warm_up()
             fit.warm_up()  # its pseudo-inverse calls LAPACK
-            _numba_start.release()
+            if mine:
+                _numba_start.release()
+                mine = False
             from analysis import chi2
 
             chi2.warm_up()
         except Exception:  # noqa: BLE001 - only a head start; the real calls report errors
             pass
         finally:
-            _numba_start.release()
+            if mine:
+                _numba_start.release()
             sys.setswitchinterval(self._interval)
 
     def join(self):
@@ -385,7 +391,7 @@ def analyze_path(path, format=None, *, progress=None, calibration=None, read_opt
     ropts = dict(read_options or {})
     if progress is not None:  # readers report their own progress over the first 5 %
         ropts.setdefault("progress", lambda f, msg: progress(0.05 * f, msg))
-    warm = _WarmUp()
+    warm = _WarmUp(preload=calibration is None)  # applying a calibration imports scipy.linalg
     try:
         return _analyze_path(path, format, io, ropts, progress, calibration, options)
     finally:

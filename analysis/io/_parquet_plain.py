@@ -10,9 +10,11 @@ destination with one ``readinto`` per page (the kernel copies from the page cach
 else is allocated.
 
 Only what is certain is taken: physical type DOUBLE, codec UNCOMPRESSED, PLAIN values, no
-dictionary page, no repetition, no nulls (the chunk's statistics say 0, or the column is
-required), data pages v1 with RLE levels or v2 uncompressed. Every page header is checked
-(type, sizes, value count, encoding) and the values must add up to the row group's rows;
+dictionary page, no repetition, no nulls (the column is required, or every page's definition
+levels say all values are present; a chunk whose statistics count nulls is not tried), data
+pages v1 with RLE levels or v2 uncompressed, in the file itself. Every page header is checked
+(type, sizes within the chunk, value count, encoding) and the values must add up to the row
+group's rows;
 anything else returns False before the destination is touched or, if found midway, after it
 was partly written (the caller then reads the chunk with pyarrow, which overwrites it).
 
@@ -45,8 +47,15 @@ class _Bad(Exception):
 class _Reader:
     """Thrift compact protocol, just what a PageHeader needs: ints, bools, structs; the rest skipped."""
 
+    MAX_DEPTH = 16  # a PageHeader nests 3 deep; garbage that nests deeper is not a header
+
     def __init__(self, buf: bytes):
-        self.b, self.i = buf, 0
+        self.b, self.i, self.depth = buf, 0, 0
+
+    def _enter(self):
+        self.depth += 1
+        if self.depth > self.MAX_DEPTH:
+            raise _Bad("structures nested too deep")
 
     def byte(self) -> int:
         if self.i >= len(self.b):
@@ -70,8 +79,12 @@ class _Reader:
         v = self.varint()
         return (v >> 1) ^ -(v & 1)
 
-    def skip(self, t: int) -> None:
+    def skip(self, t: int, element: bool = False) -> None:
+        """Skip a value of type ``t``; ``element``: inside a list, set or map, where a bool is a
+        byte of its own (in a struct it lives in the field header)."""
         if t in (_TRUE, _FALSE):
+            if element:
+                self.byte()
             return
         if t == _BYTE:
             self.byte()
@@ -87,15 +100,23 @@ class _Reader:
             size, et = h >> 4, h & 0x0F
             if size == 15:
                 size = self.varint()
+            if size > len(self.b) - self.i:  # every element takes at least a byte
+                raise _Bad("list longer than the header")
+            self._enter()
             for _ in range(size):
-                self.skip(et)
+                self.skip(et, element=True)
+            self.depth -= 1
         elif t == _MAP:
             size = self.varint()
+            if size > len(self.b) - self.i:
+                raise _Bad("map longer than the header")
             if size:
                 kv = self.byte()
+                self._enter()
                 for _ in range(size):
-                    self.skip(kv >> 4)
-                    self.skip(kv & 0x0F)
+                    self.skip(kv >> 4, element=True)
+                    self.skip(kv & 0x0F, element=True)
+                self.depth -= 1
         elif t == _STRUCT:
             self.struct(want=())
         else:
@@ -105,11 +126,13 @@ class _Reader:
 
     def struct(self, want=None) -> dict:
         """Fields as {id: value}: ints and bools kept, structs kept if their id is in ``want``."""
+        self._enter()
         out, last = {}, 0
         while True:
             h = self.byte()
             t = h & 0x0F
             if t == _STOP:
+                self.depth -= 1
                 return out
             delta = h >> 4
             fid = last + delta if delta else self.zigzag()
@@ -147,10 +170,54 @@ def chunk_ok(col, max_def: int, max_rep: int) -> bool:
     if col.physical_type != "DOUBLE" or col.compression not in ("UNCOMPRESSED", "NONE") or max_rep != 0 \
             or max_def > 1 or col.has_dictionary_page or not set(col.encodings) <= {"PLAIN", "RLE", "BIT_PACKED"}:
         return False
-    if max_def == 1:
-        st = col.statistics
-        if st is None or not st.has_null_count or st.null_count != 0:
-            return False
+    if col.file_path:  # the chunk lives in another file
+        return False
+    st = col.statistics  # nulls are found page by page (levels); a chunk that says it has some is not tried
+    if max_def == 1 and st is not None and st.has_null_count and st.null_count != 0:
+        return False
+    return True
+
+
+def _all_present(levels: bytes, nv: int) -> bool:
+    """Whether RLE/bit-packed definition levels of bit width 1 say all ``nv`` values are present.
+
+    The hybrid encoding (Encodings.md, "Run Length Encoding / Bit-Packing Hybrid"): runs, each
+    a varint header; an even header is a repeated value (header >> 1 times, one byte holding
+    it), an odd one (header >> 1) groups of 8 bit-packed values, one byte per group at width 1.
+    """
+    i, seen, L = 0, 0, len(levels)
+    try:
+        while seen < nv:
+            h = shift = 0
+            while True:
+                c = levels[i]
+                i += 1
+                h |= (c & 0x7F) << shift
+                if not c & 0x80:
+                    break
+                shift += 7
+                if shift > 35:
+                    return False
+            if h & 1:  # bit-packed: (h >> 1) * 8 values
+                groups = h >> 1
+                if groups == 0 or i + groups > L:
+                    return False
+                take = min(8 * groups, nv - seen)
+                full, rest = divmod(take, 8)
+                if levels[i:i + full].count(0xFF) != full:
+                    return False
+                if rest and (levels[i + full] & ((1 << rest) - 1)) != (1 << rest) - 1:
+                    return False
+                i += groups
+                seen += take
+            else:
+                count = h >> 1
+                if count == 0 or i >= L or levels[i] != 1:
+                    return False
+                i += 1
+                seen += count
+    except IndexError:
+        return False
     return True
 
 
@@ -164,15 +231,20 @@ def _pages(src, col, max_def: int, n: int) -> list[tuple[int, int]] | None:
         if csize is None or usize is None or csize < 0 or csize != usize:
             return None  # sizes missing, or a compressed page
         body = pos + hlen
+        if csize >= 1 << 31 or body + csize > end or end > len(src):
+            return None  # a page (i32 sizes) past its chunk or the file
         if ptype == DATA_PAGE:
             d = h.get(5)
             if not d or d.get(2) != PLAIN:
                 return None
             nv, skip = d.get(1, -1), 0
-            if max_def == 1:  # RLE levels behind a 4-byte length (all 1: the chunk has no nulls)
+            if max_def == 1:  # RLE levels behind a 4-byte length
                 if d.get(3) != RLE or body + 4 > end:
                     return None
-                skip = 4 + struct.unpack("<i", src[body:body + 4])[0]
+                nlev = struct.unpack("<i", src[body:body + 4])[0]
+                if nlev < 0 or body + 4 + nlev > end or not _all_present(src[body + 4:body + 4 + nlev], nv):
+                    return None
+                skip = 4 + nlev
         elif ptype == DATA_PAGE_V2:
             d = h.get(8)
             # DataPageHeaderV2: 1 num_values, 2 num_nulls, 3 num_rows, 4 encoding,
@@ -181,6 +253,8 @@ def _pages(src, col, max_def: int, n: int) -> list[tuple[int, int]] | None:
             if not d or d.get(4) != PLAIN or d.get(2, -1) != 0 or d.get(6, 0) != 0:
                 return None
             nv, skip = d.get(1, -1), d.get(5, 0)
+            if max_def == 1 and (skip < 0 or body + skip > end or not _all_present(src[body:body + skip], nv)):
+                return None
         elif ptype == INDEX_PAGE:
             pos = body + csize
             continue
@@ -228,6 +302,6 @@ def read_chunk(src, fd: int, col, max_def: int, dest: np.ndarray) -> bool:
             if os.preadv(fd, part, pos) != want:
                 return False
             pos += want
-    except (_Bad, OSError, struct.error, ValueError):
+    except (_Bad, OSError, struct.error, ValueError, OverflowError, MemoryError, RecursionError):
         return False
     return True

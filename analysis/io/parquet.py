@@ -111,7 +111,7 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     threads = col0.compression not in ("UNCOMPRESSED", "NONE")
     # plain float64 chunks (what write() makes) go from the file straight into their destination
     # (analysis.io._parquet_plain); the rest, and any chunk it declines, through pyarrow
-    direct = _Direct(p, pf, [nm for nm in want if nm != tns]) if hasattr(os, "preadv") else None
+    direct = _Direct.open(p, pf, [nm for nm in want if nm != tns])
     pos = 0
     try:
         for g in groups:
@@ -142,7 +142,13 @@ def read(path, *, _row_groups=None, **_) -> Recording:
 class _Direct:
     """Plain float64 column chunks read from the file itself (:mod:`analysis.io._parquet_plain`)."""
 
-    def __init__(self, p, pf, names):
+    def __init__(self, leaves, file, map_):
+        self.leaves, self.file, self.fd, self.map = leaves, file, file.fileno(), map_
+
+    @classmethod
+    def open(cls, p, pf, names) -> "_Direct | None":
+        """None where it cannot be used (no ``os.preadv``, no such columns, the file will not map):
+        pyarrow then reads everything."""
         import mmap
 
         leaves = {}
@@ -150,10 +156,18 @@ class _Direct:
             sc = pf.schema.column(i)
             if sc.path == sc.name:  # a top-level column, not a field of a nested one
                 leaves.setdefault(sc.name, (i, sc.max_definition_level, sc.max_repetition_level))
-        self.leaves = {nm: leaves[nm] for nm in names if nm in leaves}
-        self.file = open(p, "rb", buffering=0)
-        self.fd = self.file.fileno()
-        self.map = mmap.mmap(self.fd, 0, access=mmap.ACCESS_READ)
+        leaves = {nm: leaves[nm] for nm in names if nm in leaves}
+        if not leaves or not hasattr(os, "preadv"):
+            return None
+        try:
+            f = open(p, "rb", buffering=0)
+        except OSError:
+            return None
+        try:
+            return cls(leaves, f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ))
+        except (OSError, ValueError):
+            f.close()
+            return None
 
     def read(self, rg, name, dest) -> bool:
         """Row group ``rg``'s chunk of column ``name`` into ``dest``; False if it is not one we read."""

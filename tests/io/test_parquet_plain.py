@@ -131,8 +131,9 @@ def test_what_it_does_not_read_goes_to_pyarrow(tmp_path, monkeypatch, count, how
     pq.write_table(tab, p, **kw)
     a, b = _both(p, monkeypatch)
     _same(a, b)
-    # float32: only t is float64; no statistics: no null count, so nulls cannot be ruled out
-    direct = {"snappy": 0, "dictionary": 0, "float32": 1, "no_statistics": 0, "temp_nulls": 7}[how]
+    # float32: only t is float64; no statistics: the levels of each page tell (all present);
+    # temp_nulls: the statistics count nulls in temp, which pyarrow reads as NaN
+    direct = {"snappy": 0, "dictionary": 0, "float32": 1, "no_statistics": 8, "temp_nulls": 7}[how]
     assert count["direct"] == direct
     if how == "temp_nulls":
         assert np.isnan(a.temp[::97]).all() and np.isfinite(a.temp[1::97]).all()
@@ -213,3 +214,132 @@ def test_the_reader_module_uses_the_direct_path_for_its_own_files(tmp_path):
                 for g in range(pq.ParquetFile(p).metadata.num_row_groups):
                     col = pq.ParquetFile(p).metadata.row_group(g).column(1)
                     assert len(pp._pages(m, col, 1, col.num_values)) == 1
+
+
+def _mapped(p):
+    import mmap
+
+    f = open(p, "rb", buffering=0)
+    return f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+
+
+@pytest.mark.parametrize("version", ["1.0", "2.0"])
+def test_nulls_are_found_in_the_levels_not_only_the_statistics(tmp_path, version):
+    """read_chunk itself refuses a chunk with nulls (its statistics not consulted)."""
+    p = tmp_path / "nulls.parquet"
+    pq.write_table(_table(n=5000, temp_nulls=True), p, compression="none", use_dictionary=False,
+                   data_page_version=version, write_statistics=False)
+    md = pq.ParquetFile(p).metadata
+    temp = md.row_group(0).column(md.num_columns - 1)
+    assert temp.path_in_schema == "temp"
+    f, m = _mapped(p)
+    try:
+        assert pp.chunk_ok(temp, 1, 0)  # nothing in the metadata says nulls
+        assert not pp.read_chunk(m, f.fileno(), temp, 1, np.zeros(5000))
+        gx = md.row_group(0).column(1)
+        assert pp.read_chunk(m, f.fileno(), gx, 1, np.zeros(5000))  # its neighbour is fine
+    finally:
+        m.close()
+        f.close()
+
+
+def _uleb(v):
+    out = bytearray()
+    while True:
+        b, v = v & 0x7F, v >> 7
+        out.append(b | (0x80 if v else 0))
+        if not v:
+            return bytes(out)
+
+
+def test_levels_decoding():
+    ok = pp._all_present
+
+    def run(count, value=1):  # an RLE run: header count << 1, then the value's byte
+        return _uleb(count << 1) + bytes([value])
+
+    def packed(*groups):  # bit-packed groups of 8 values, one byte each at bit width 1
+        return _uleb((len(groups) << 1) | 1) + bytes(groups)
+
+    assert ok(run(100), 100) and ok(run(20), 20) and ok(run(300), 300)  # one- and two-byte headers
+    assert ok(run(60) + run(40), 100)                            # two runs
+    assert not ok(run(100, 0), 100)                              # a run of 0s: nulls
+    assert not ok(run(60) + run(40, 0), 100)
+    assert not ok(run(50), 100)                                  # too few levels
+    assert ok(packed(0xFF, 0xFF), 16)
+    assert ok(packed(0xFF, 0x0F), 12)                            # the padding bits do not count
+    assert not ok(packed(0xFF, 0xF7), 12)                        # a 0 among the values: a null
+    assert ok(packed(0xFF) + run(4), 12)                         # packed then RLE
+    assert not ok(b"", 5) and not ok(_uleb(3), 8)                # cut short
+
+
+def _corrupt(tmp_path, at_offset, payload, name="bad.parquet"):
+    p = tmp_path / name
+    pq.write_table(_table(n=5000), p, compression="none", use_dictionary=False)
+    col = pq.ParquetFile(p).metadata.row_group(0).column(1)
+    raw = bytearray(p.read_bytes())
+    o = col.data_page_offset + at_offset
+    raw[o:o + len(payload)] = payload
+    p.write_bytes(bytes(raw))
+    return p, col
+
+
+def test_deeply_nested_garbage_is_an_input_error_not_a_recursion_error(tmp_path, count):
+    p, _ = _corrupt(tmp_path, 0, b"\x1c" * 3000)  # field after field of type struct, nested forever
+    with pytest.raises(InputError) as e:
+        io.read(p)
+    assert "bad.parquet" in str(e.value)
+    assert count["declined"] >= 1
+
+
+def test_oversized_or_negative_lengths_are_declined(tmp_path):
+    """A header whose sizes point past the chunk, and v1 levels with a negative length."""
+    p = tmp_path / "x.parquet"
+    pq.write_table(_table(n=5000), p, compression="none", use_dictionary=False)
+    col = pq.ParquetFile(p).metadata.row_group(0).column(1)
+    f, m = _mapped(p)
+    try:
+        h, hlen = pp._header(m, col.data_page_offset)
+        body = col.data_page_offset + hlen
+    finally:
+        m.close()
+        f.close()
+    raw = bytearray(p.read_bytes())
+    raw[body:body + 4] = (-3).to_bytes(4, "little", signed=True)  # the levels' length
+    bad = tmp_path / "neg.parquet"
+    bad.write_bytes(bytes(raw))
+    f, m = _mapped(bad)
+    try:
+        assert not pp.read_chunk(m, f.fileno(), col, 1, np.zeros(5000))
+    finally:
+        m.close()
+        f.close()
+    # compressed_page_size = uncompressed_page_size = 2^40: far past the chunk
+    def varint(v):
+        out = bytearray()
+        while True:
+            b, v = v & 0x7F, v >> 7
+            out.append(b | (0x80 if v else 0))
+            if not v:
+                return bytes(out)
+    big = varint(((1 << 40) << 1))  # zigzag of a positive i32 field value
+    hdr = bytes([0x15, 0x00, 0x15]) + big + bytes([0x15]) + big + bytes([0x00])
+    hp = tmp_path / "big.bin"
+    hp.write_bytes(hdr + b"\x00" * 64)
+
+    class Col:
+        data_page_offset, total_compressed_size = 0, len(hdr) + 64
+
+    f, m = _mapped(hp)
+    try:
+        assert pp._pages(m, Col, 0, 8) is None
+        assert not pp.read_chunk(m, f.fileno(), Col, 0, np.zeros(8))
+    finally:
+        m.close()
+        f.close()
+
+
+def test_bools_inside_containers_take_a_byte():
+    # field 1: list of 2 bools (header 0x21: size 2, element type 1), then field 2: i32 7
+    r = pp._Reader(bytes([0x19, 0x21, 1, 1, 0x15, 0x0E, 0]))
+    assert r.struct() == {2: 7}

@@ -73,3 +73,41 @@ def test_preload_stands_aside_once_scipy_linalg_or_numba_target_is_there():
         assert scipy.linalg.cython_blas.__name__ == "scipy.linalg.cython_blas"
     """)
     assert out == "False"
+
+
+def test_only_the_owner_releases_and_a_missing_file_changes_nothing():
+    out = _run("""
+        import sys
+        from analysis import _numba_start as s
+        assert s.preload() is True
+        assert s.preload() is False                      # a second caller gets no ownership
+        assert "scipy.linalg.cython_blas" in sys.modules  # and (not releasing) leaves the first's alone
+        s.release()
+        assert "scipy.linalg.cython_blas" not in sys.modules
+        s._path = lambda short: None                     # scipy laid out otherwise: numba's own way
+        assert s.preload() is False
+        assert "scipy.linalg.cython_blas" not in sys.modules and not s._ours
+        print("ok")
+    """)
+    assert out == "ok"
+
+
+def test_analyze_path_with_a_calibration_does_not_preload(tmp_path):
+    """Applying a calibration imports scipy.linalg in the main thread while the kernels load."""
+    out = _run(f"""
+        from analysis import pipeline, _numba_start as s
+        calls, made = [], []
+        real = s.preload
+        s.preload = lambda: calls.append(1) or real()
+        Real = pipeline._WarmUp
+        pipeline._WarmUp = lambda preload=True: made.append(preload) or Real(preload)
+        for cal in ("{tmp_path}/CAL.json", None):
+            try:
+                pipeline.analyze_path("{tmp_path}/missing.parquet", calibration=cal)
+            except Exception:
+                pass
+        assert made == [False, True], made
+        assert calls == [1], calls
+        print("ok")
+    """)
+    assert out == "ok"
