@@ -7,6 +7,9 @@ which path each chunk took, so a direct path that silently declines everything c
 
 from __future__ import annotations
 
+import contextlib
+import mmap
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -19,6 +22,21 @@ from analysis.io import parquet as pqio
 from analysis.types import Recording
 
 N = 50_000
+
+
+def _uleb(v):
+    """Unsigned LEB128 varint (Thrift compact protocol, Parquet RLE headers)."""
+    out = bytearray()
+    while True:
+        b, v = v & 0x7F, v >> 7
+        out.append(b | (0x80 if v else 0))
+        if not v:
+            return bytes(out)
+
+
+def _zz(v):
+    """Zigzag varint of a signed integer (Thrift compact protocol)."""
+    return _uleb((v << 1) ^ (v >> 63))
 
 
 def _table(n=N, seed=3, nullable=True, temp_nulls=False, extra=False, t_first=True):
@@ -139,51 +157,23 @@ def test_what_it_does_not_read_goes_to_pyarrow(tmp_path, monkeypatch, count, how
         assert np.isnan(a.temp[::97]).all() and np.isfinite(a.temp[1::97]).all()
 
 
-def test_a_damaged_page_header_is_declined_then_reported(tmp_path, monkeypatch, count):
-    p = tmp_path / "bad.parquet"
-    pq.write_table(_table(), p, compression="none", use_dictionary=False)
-    col = pq.ParquetFile(p).metadata.row_group(0).column(1)  # gx
-    raw = bytearray(p.read_bytes())
-    raw[col.data_page_offset] = 0xFF  # the page header's first field byte: not Thrift any more
-    p.write_bytes(bytes(raw))
-    with pytest.raises(InputError) as e:
-        io.read(p)
-    assert "bad.parquet" in str(e.value)
-    assert count["declined"] >= 1
-
-
 def test_a_page_with_the_wrong_value_count_is_declined(tmp_path):
     """The sizes in the headers must add up to the chunk: a chunk shorter than its rows is not read."""
     p = tmp_path / "x.parquet"
     pq.write_table(_table(n=1000), p, compression="none", use_dictionary=False)
     pf = pq.ParquetFile(p)
     col = pf.metadata.row_group(0).column(1)
-    dest = np.zeros(1001)  # one more row than the chunk holds
-    with open(p, "rb", buffering=0) as f:
-        import mmap
-
-        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
-            assert pp.chunk_ok(col, 1, 0)
-            assert not pp.read_chunk(m, f.fileno(), col, 1, dest)
-            ok = np.zeros(1000)
-            assert pp.read_chunk(m, f.fileno(), col, 1, ok)
+    dest, ok = np.zeros(1001), np.zeros(1000)  # one more row than the chunk holds; as many
+    with _mapped(p) as (m, fd):
+        assert pp.chunk_ok(col, 1, 0)
+        assert not pp.read_chunk(m, fd, col, 1, dest)
+        assert pp.read_chunk(m, fd, col, 1, ok)
     assert np.array_equal(ok, pf.read(columns=["gx"]).column(0).to_numpy())
 
 
 def test_thrift_reader_skips_every_type():
     """A struct holding each compact-protocol type, encoded by hand (the spec's rules)."""
-    def varint(v):
-        out = bytearray()
-        while True:
-            b = v & 0x7F
-            v >>= 7
-            out.append(b | (0x80 if v else 0))
-            if not v:
-                return bytes(out)
-
-    def zz(v):
-        return varint((v << 1) ^ (v >> 63))
-
+    varint, zz = _uleb, _zz
     buf = (bytes([0x15]) + zz(7)                      # field 1, i32 = 7
            + bytes([0x18]) + varint(3) + b"abc"       # field 2, binary
            + bytes([0x17]) + b"\x00" * 8              # field 3, double
@@ -207,20 +197,18 @@ def test_the_reader_module_uses_the_direct_path_for_its_own_files(tmp_path):
     p = tmp_path / "one.parquet"
     io.write(rec, p, row_group_size=1024)
     if "max_rows_per_page" in opts:
-        with open(p, "rb", buffering=0) as f:
-            import mmap
-
-            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
-                for g in range(pq.ParquetFile(p).metadata.num_row_groups):
-                    col = pq.ParquetFile(p).metadata.row_group(g).column(1)
-                    assert len(pp._pages(m, col, 1, col.num_values)) == 1
+        md = pq.ParquetFile(p).metadata
+        with _mapped(p) as (m, _):
+            for g in range(md.num_row_groups):
+                col = md.row_group(g).column(1)
+                assert len(pp._pages(m, col, 1, col.num_values)) == 1
 
 
+@contextlib.contextmanager
 def _mapped(p):
-    import mmap
-
-    f = open(p, "rb", buffering=0)
-    return f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    """(memory map, descriptor) of a file, as read_chunk takes them."""
+    with open(p, "rb", buffering=0) as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as m:
+        yield m, f.fileno()
 
 
 @pytest.mark.parametrize("version", ["1.0", "2.0"])
@@ -232,24 +220,11 @@ def test_nulls_are_found_in_the_levels_not_only_the_statistics(tmp_path, version
     md = pq.ParquetFile(p).metadata
     temp = md.row_group(0).column(md.num_columns - 1)
     assert temp.path_in_schema == "temp"
-    f, m = _mapped(p)
-    try:
+    with _mapped(p) as (m, fd):
         assert pp.chunk_ok(temp, 1, 0)  # nothing in the metadata says nulls
-        assert not pp.read_chunk(m, f.fileno(), temp, 1, np.zeros(5000))
+        assert not pp.read_chunk(m, fd, temp, 1, np.zeros(5000))
         gx = md.row_group(0).column(1)
-        assert pp.read_chunk(m, f.fileno(), gx, 1, np.zeros(5000))  # its neighbour is fine
-    finally:
-        m.close()
-        f.close()
-
-
-def _uleb(v):
-    out = bytearray()
-    while True:
-        b, v = v & 0x7F, v >> 7
-        out.append(b | (0x80 if v else 0))
-        if not v:
-            return bytes(out)
+        assert pp.read_chunk(m, fd, gx, 1, np.zeros(5000))  # its neighbour is fine
 
 
 def test_levels_decoding():
@@ -284,8 +259,11 @@ def _corrupt(tmp_path, at_offset, payload, name="bad.parquet"):
     return p, col
 
 
-def test_deeply_nested_garbage_is_an_input_error_not_a_recursion_error(tmp_path, count):
-    p, _ = _corrupt(tmp_path, 0, b"\x1c" * 3000)  # field after field of type struct, nested forever
+@pytest.mark.parametrize("payload", [b"\xff", b"\x1c" * 3000], ids=["not-thrift", "nested-forever"])
+def test_a_damaged_page_header_is_declined_then_reported(tmp_path, count, payload):
+    """0xFF: a field of type 15, which Thrift does not have; 0x1C...: field after field of type
+    struct, nested deeper than Python's recursion limit. Either way an InputError naming the file."""
+    p, _ = _corrupt(tmp_path, 0, payload)
     with pytest.raises(InputError) as e:
         io.read(p)
     assert "bad.parquet" in str(e.value)
@@ -297,46 +275,26 @@ def test_oversized_or_negative_lengths_are_declined(tmp_path):
     p = tmp_path / "x.parquet"
     pq.write_table(_table(n=5000), p, compression="none", use_dictionary=False)
     col = pq.ParquetFile(p).metadata.row_group(0).column(1)
-    f, m = _mapped(p)
-    try:
-        h, hlen = pp._header(m, col.data_page_offset)
-        body = col.data_page_offset + hlen
-    finally:
-        m.close()
-        f.close()
+    with _mapped(p) as (m, _):
+        _, hlen = pp._header(m, col.data_page_offset)
+    body = col.data_page_offset + hlen
     raw = bytearray(p.read_bytes())
     raw[body:body + 4] = (-3).to_bytes(4, "little", signed=True)  # the levels' length
     bad = tmp_path / "neg.parquet"
     bad.write_bytes(bytes(raw))
-    f, m = _mapped(bad)
-    try:
-        assert not pp.read_chunk(m, f.fileno(), col, 1, np.zeros(5000))
-    finally:
-        m.close()
-        f.close()
-    # compressed_page_size = uncompressed_page_size = 2^40: far past the chunk
-    def varint(v):
-        out = bytearray()
-        while True:
-            b, v = v & 0x7F, v >> 7
-            out.append(b | (0x80 if v else 0))
-            if not v:
-                return bytes(out)
-    big = varint(((1 << 40) << 1))  # zigzag of a positive i32 field value
-    hdr = bytes([0x15, 0x00, 0x15]) + big + bytes([0x15]) + big + bytes([0x00])
+    with _mapped(bad) as (m, fd):
+        assert not pp.read_chunk(m, fd, col, 1, np.zeros(5000))
+    # type DATA_PAGE, compressed_page_size = uncompressed_page_size = 2^40: far past the chunk
+    hdr = bytes([0x15]) + _zz(0) + bytes([0x15]) + _zz(1 << 40) + bytes([0x15]) + _zz(1 << 40) + b"\x00"
     hp = tmp_path / "big.bin"
     hp.write_bytes(hdr + b"\x00" * 64)
 
     class Col:
         data_page_offset, total_compressed_size = 0, len(hdr) + 64
 
-    f, m = _mapped(hp)
-    try:
+    with _mapped(hp) as (m, fd):
         assert pp._pages(m, Col, 0, 8) is None
-        assert not pp.read_chunk(m, f.fileno(), Col, 0, np.zeros(8))
-    finally:
-        m.close()
-        f.close()
+        assert not pp.read_chunk(m, fd, Col, 0, np.zeros(8))
 
 
 def test_bools_inside_containers_take_a_byte():
