@@ -255,6 +255,9 @@ def page_options(row_group_size: int = 1 << 20) -> dict:
     import pyarrow.parquet as pq
 
     opts = {"data_page_size": 1 << 26}
-    if "max_rows_per_page" in inspect.signature(pq.ParquetWriter.__init__).parameters:
-        opts["max_rows_per_page"] = int(row_group_size)
+    try:
+        if "max_rows_per_page" in inspect.signature(pq.ParquetWriter.__init__).parameters:
+            opts["max_rows_per_page"] = int(row_group_size)
+    except (TypeError, ValueError):  # a signature inspect cannot read: the byte limit alone
+        pass
     return opts
