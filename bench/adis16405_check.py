@@ -88,7 +88,12 @@ def main(argv=None) -> int:
         lo = np.array([x["lo"] for x in vals])[ok]
         hi = np.array([x["hi"] for x in vals])[ok]
         lv = np.log(v[ok])
-        s = (np.log(hi) - np.log(lo)) / (2 * 1.96)  # log-scale standard error from the 95 % interval
+        # log-scale standard error from the 95 % interval; where the interval reaches 0 (a term
+        # barely resolved), from its upper half alone (a zero lower limit would give it no weight
+        # while still counting it in the degrees of freedom)
+        with np.errstate(divide="ignore"):
+            s = np.where(lo > 0, (np.log(hi) - np.log(np.where(lo > 0, lo, 1.0))) / (2 * 1.96),
+                         (np.log(hi) - lv) / 1.96)
         w = 1 / s**2
         m = np.sum(w * lv) / np.sum(w)
         chi2 = float(np.sum(w * (lv - m) ** 2))
