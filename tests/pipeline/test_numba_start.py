@@ -11,7 +11,7 @@ import textwrap
 
 
 def _run(code: str) -> str:
-    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=600)  # a fresh clone compiles the kernels here
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
 
