@@ -11,7 +11,8 @@ import textwrap
 
 
 def _run(code: str) -> str:
-    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=600)  # a fresh clone compiles the kernels here
+    # 600 s: in a fresh clone the first of these compiles the kernels (numba's cache is empty)
+    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
 
