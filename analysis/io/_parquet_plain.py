@@ -5,17 +5,16 @@ Why our own (pyarrow reads everything else): a column chunk that ``analysis.io.w
 definition levels (all 1) and the raw little-endian doubles. pyarrow decodes it into a freshly
 allocated Arrow buffer (the kernel zeroes those pages first), decodes the levels, and the
 reader then copies that buffer into its own array: for the 12 h, 200 Hz, 6-channel bench file
-(484 MB) 0.2 to 0.4 s of a 1.4 s analysis. Here the doubles go from the file into the
-destination with one ``readinto`` per page (the kernel copies from the page cache), and nothing
-else is allocated.
+(484 MB) 0.2 to 0.4 s of a 1.4 s analysis. Here the page headers are parsed from a memory map
+and the doubles go from the file into the destination with one ``preadv`` per chunk (the kernel
+copies from the page cache), and nothing else of their size is allocated.
 
 Only what is certain is taken: physical type DOUBLE, codec UNCOMPRESSED, PLAIN values, no
 dictionary page, no repetition, no nulls (the column is required, or every page's definition
 levels say all values are present; a chunk whose statistics count nulls is not tried), data
 pages v1 with RLE levels or v2 uncompressed, in the file itself. Every page header is checked
 (type, sizes within the chunk, value count, encoding) and the values must add up to the row
-group's rows;
-anything else returns False before the destination is touched or, if found midway, after it
+group's rows; anything else returns False before the destination is touched or, if found midway, after it
 was partly written (the caller then reads the chunk with pyarrow, which overwrites it).
 
 Page layout from the Apache Parquet format specification (parquet.thrift: PageHeader,
@@ -185,19 +184,13 @@ def _all_present(levels: bytes, nv: int) -> bool:
     a varint header; an even header is a repeated value (header >> 1 times, one byte holding
     it), an odd one (header >> 1) groups of 8 bit-packed values, one byte per group at width 1.
     """
-    i, seen, L = 0, 0, len(levels)
+    r, seen, L = _Reader(levels), 0, len(levels)
     try:
         while seen < nv:
-            h = shift = 0
-            while True:
-                c = levels[i]
-                i += 1
-                h |= (c & 0x7F) << shift
-                if not c & 0x80:
-                    break
-                shift += 7
-                if shift > 35:
-                    return False
+            h = r.varint()  # the run header: the same ULEB128 varint as Thrift's
+            if h >> 42:  # more than six bytes of it: not a run header of levels
+                return False
+            i = r.i
             if h & 1:  # bit-packed: (h >> 1) * 8 values
                 groups = h >> 1
                 if groups == 0 or i + groups > L:
@@ -208,15 +201,15 @@ def _all_present(levels: bytes, nv: int) -> bool:
                     return False
                 if rest and (levels[i + full] & ((1 << rest) - 1)) != (1 << rest) - 1:
                     return False
-                i += groups
+                r.i = i + groups
                 seen += take
             else:
                 count = h >> 1
                 if count == 0 or i >= L or levels[i] != 1:
                     return False
-                i += 1
+                r.i = i + 1
                 seen += count
-    except IndexError:
+    except (_Bad, IndexError):
         return False
     return True
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from analysis.errors import InputError
 from analysis import _memory
-from analysis.io import _common
+from analysis.io import _common, _parquet_plain
 from analysis.types import CHANNELS, Recording
 
 NAME = "parquet"
@@ -171,8 +171,6 @@ class _Direct:
 
     def read(self, rg, name, dest) -> bool:
         """Row group ``rg``'s chunk of column ``name`` into ``dest``; False if it is not one we read."""
-        from analysis.io import _parquet_plain
-
         if name not in self.leaves or len(dest) != rg.num_rows:
             return False
         i, max_def, max_rep = self.leaves[name]
