@@ -346,30 +346,28 @@ class _WarmUp:
 
         from analysis import _numba_start
 
-        mine = False
         try:
-            # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s)
+            # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s), until the kernels are in
             mine = self._preload and _numba_start.preload()
-            from analysis.noise import _kernels as check_kernels
-            from analysis.noise import checks  # noqa: F401
+            try:
+                from analysis.noise import _kernels as check_kernels
+                from analysis.noise import checks  # noqa: F401
 
-            check_kernels.warm_up()  # the first kernel: numba's target starts here
-            from analysis.deviation import kernels as dev_kernels
-            from analysis.noise import fit
+                check_kernels.warm_up()  # the first kernel: numba's target starts here
+                from analysis.deviation import kernels as dev_kernels
+                from analysis.noise import fit
 
-            dev_kernels.warm_up()
-            fit.warm_up()  # its pseudo-inverse calls LAPACK
-            if mine:
-                _numba_start.release()
-                mine = False
+                dev_kernels.warm_up()
+                fit.warm_up()  # its pseudo-inverse calls LAPACK
+            finally:
+                if mine:
+                    _numba_start.release()
             from analysis import chi2
 
             chi2.warm_up()
         except Exception:  # noqa: BLE001 - only a head start; the real calls report errors
             pass
         finally:
-            if mine:
-                _numba_start.release()
             sys.setswitchinterval(self._interval)
 
     def join(self):
