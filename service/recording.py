@@ -33,9 +33,11 @@ class Busy(ValueError):
 
 def _events(run_dir) -> list[dict]:
     """The run's events.jsonl (connected, port_unavailable, disconnected, ...), best effort."""
+    from analysis.io.rundir import EVENTS  # the run directory's layout, which the recorder writes
+
     out = []
     try:
-        with open(run_dir / "events.jsonl", encoding="utf-8") as f:
+        with open(run_dir / EVENTS, encoding="utf-8") as f:
             for line in f:
                 try:
                     out.append(json.loads(line))
