@@ -101,8 +101,8 @@ def reml(y: np.ndarray, var: np.ndarray, X: np.ndarray, C: np.ndarray, scale: fl
     fine = 10.0 ** np.linspace(lo, hi, 13)
     ff = [nll(q) for q in fine]
     j = int(np.argmin(ff))
-    # keep the drift only when the data ask for it: the restricted likelihood-ratio statistic
-    # against q = 0 (a boundary: a 50:50 mixture of 0 and chi2(1), Self and Liang 1987) at 5 %
+    # keep the drift when its restricted likelihood-ratio statistic against q = 0 exceeds
+    # LR_THRESHOLD (0: any gain; why not the 5 % test of Self and Liang 1987: see LR_THRESHOLD)
     return float(fine[j]) if 2.0 * (f[0] - ff[j]) > LR_THRESHOLD else 0.0
 
 
