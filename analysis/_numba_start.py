@@ -15,6 +15,18 @@ loaded, takes the entries out again, so a later ``import scipy.linalg`` (calibra
 service) runs exactly as it would have: the package imports the modules itself and gets the same
 module objects (Cython caches them). If ``scipy.linalg`` was imported in between, its missing
 attributes are set instead. Any failure leaves everything as numba would have done it.
+
+:func:`defer_registries` spares the rest of the target's start-up where nothing is compiled.
+Before loading a kernel from its on-disk cache, numba refreshes its target context: it imports
+its lowering and typing implementations for all of Python and numpy (``numba.cpython.*``,
+``numba.np.*``, typed containers, jitclass) and installs their registries, 0.2 to 0.3 s of
+Python, needed to *compile* a function but not to load compiled code: a cached kernel is object
+code, a function descriptor and an environment (whose module, e.g. ``numba.np.arraymath`` for a
+kernel that inlined ``np.sort``, pickle imports itself). So the first cache load initialises only
+the runtime (NRT, which the loaded code calls) and loads; a miss, or a load that fails, goes the
+stock way (refresh, then numba compiles, and its compiler refreshes again), and from then on every
+load does. (Measured: the first kernel of ``analysis.noise._kernels.warm_up`` 0.24 s stock, 0.04 s
+deferred; numba 0.68.)
 """
 
 from __future__ import annotations
@@ -75,6 +87,46 @@ def preload() -> bool:
             return False
         _ours.update(loaded)
         return bool(loaded)
+
+
+def defer_registries() -> bool:
+    """Let numba load cached kernels without refreshing its target context first (see above).
+
+    Process-wide and idempotent; True if in place. Does nothing (False) where numba or the parts
+    of it this relies on (``Cache.load_overload``, ``Cache._load_overload``, the runtime's
+    ``initialize``) are not there: loads then go the stock way.
+    """
+    with _lock:
+        try:
+            from numba.core import caching
+            from numba.core.runtime import rtsys
+        except ImportError:
+            return False
+        cls = caching.Cache
+        stock = cls.__dict__.get("load_overload")
+        if getattr(stock, "_imunoise_deferred", False):
+            return True
+        if stock is None or not callable(getattr(cls, "_load_overload", None)) \
+                or not callable(getattr(rtsys, "initialize", None)):
+            return False
+        state = {"stock": False}  # True after a miss: numba compiles, so refresh as it would
+
+        def load_overload(self, sig, target_context):
+            if not state["stock"]:
+                try:
+                    rtsys.initialize(target_context)  # what the target's refresh does first
+                    data = self._load_overload(sig, target_context)
+                except Exception:  # noqa: BLE001 - any doubt: the stock path, which refreshes
+                    data = None
+                if data is not None:
+                    return data
+                state["stock"] = True
+            return stock(self, sig, target_context)
+
+        load_overload._imunoise_deferred = True
+        load_overload.__doc__ = stock.__doc__
+        cls.load_overload = load_overload
+        return True
 
 
 def release() -> None:

@@ -314,8 +314,8 @@ _SWITCH_INTERVAL_DEFAULT = __import__("sys").getswitchinterval()
 class _WarmUp:
     """Imports the numeric modules and loads their compiled kernels in a helper thread.
 
-    That is ~0.5 s of Python (numba's start-up, its BLAS probe made cheap by
-    :mod:`analysis._numba_start`; ~20 kernels from numba's on-disk cache; scipy.special) that
+    That is ~0.5 s of Python (numba's start-up, made cheaper by :mod:`analysis._numba_start`:
+    its BLAS probe without all of scipy.linalg, cache loads without its compiler's registries; ~20 kernels from numba's on-disk cache; scipy.special) that
     needs no data. It overlaps the reading of the file (readers spend most of
     their time outside the GIL: Arrow decoding Parquet, numpy copying) and then the first numeric
     steps, which run in ``nogil`` kernels: the kernels are loaded in the order the pipeline needs
@@ -350,6 +350,7 @@ class _WarmUp:
             # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s), until the kernels are in
             mine = self._preload and _numba_start.preload()
             try:
+                _numba_start.defer_registries()  # cached kernels loaded without numba's compiler set-up
                 from analysis.noise import _kernels as check_kernels
                 from analysis.noise import checks  # noqa: F401
 

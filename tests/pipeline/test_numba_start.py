@@ -112,3 +112,106 @@ def test_analyze_path_with_a_calibration_does_not_preload(tmp_path):
         print("ok")
     """)
     assert out == "ok"
+
+
+# Modules that only numba's target refresh imports (its registries for sets, polynomials, random
+# generators, typed sets): present after a stock cache load, absent after a deferred one.
+_REGISTRY_ONLY = ("numba.cpython.setobj", "numba.np.polynomial.polynomial_core", "numba.typed.typedset")
+
+_SAME_NUMBERS = """
+    import hashlib, sys
+    import numpy as np
+    {setup}
+    from analysis import oadev, simulate
+    from analysis.noise import checks
+    rng = np.random.default_rng(3)
+    y = np.cumsum(rng.standard_normal((20000, 2)), axis=0) * 1e-3 + rng.standard_normal((20000, 2))
+    r = oadev(y, 100.0, "freq", "octave", confidence=0.95)
+    rec = simulate.static_recording(120.0, 100.0, seed=5)
+    prep = checks.prepare(rec)
+    h = hashlib.sha256()
+    for a in (r.dev, r.lo, r.hi, r.edf, prep.recording.data):
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr([c.as_dict() for c in prep.checks]).encode())
+    print(h.hexdigest(), all(m in sys.modules for m in {mods}))
+"""
+
+
+def test_deferred_cache_loads_skip_the_registries_and_give_the_same_numbers():
+    mods = repr(_REGISTRY_ONLY)
+    # the stock way first: in a fresh clone it also fills numba's cache for the deferred run
+    stock = _run(_SAME_NUMBERS.format(setup="", mods=mods)).split()
+    deferred = _run(_SAME_NUMBERS.format(
+        setup="from analysis import _numba_start as s; assert s.defer_registries() and s.defer_registries()",
+        mods=mods)).split()
+    assert stock[1] == "True", "numba's stock cache load no longer refreshes its registries: the test is moot"
+    assert deferred[1] == "False", "a cache load refreshed numba's registries despite the deferral"
+    assert deferred[0] == stock[0]
+
+
+def _cached_module(tmp_path, body: str):
+    (tmp_path / "nbmod.py").write_text(textwrap.dedent(body))
+    return f"import sys; sys.path.insert(0, {str(tmp_path)!r})"
+
+
+def test_a_cache_miss_after_deferred_loads_compiles_as_numba_would(tmp_path):
+    path = _cached_module(tmp_path, """
+        import numba, numpy as np
+
+        @numba.njit(cache=True)
+        def f(x):
+            return np.sort(x)[::-1].copy(), {x[0]: x.size}   # arrays and a typed dict: registries needed
+    """)
+    code = f"""
+        {path}
+        import numpy as np
+        from analysis import _numba_start as s
+        from analysis.noise import _kernels
+        assert s.defer_registries()
+        _kernels.warm_up()                        # loaded deferred (cache filled by earlier tests)
+        import nbmod
+        a, d = nbmod.f(np.array([3.0, 1.0, 2.0]))
+        print(a.tolist(), dict(d), nbmod.f.stats.cache_hits.total() if hasattr(nbmod.f.stats.cache_hits, "total") else sum(nbmod.f.stats.cache_hits.values()))
+    """
+    first = _run(code)   # a miss: compiled and saved
+    second = _run(code)  # a deferred load of what the first saved
+    assert first == "[3.0, 2.0, 1.0] {3.0: 3} 0"
+    assert second == "[3.0, 2.0, 1.0] {3.0: 3} 1"
+
+
+def test_a_failing_deferred_load_falls_back_to_the_stock_path(tmp_path):
+    path = _cached_module(tmp_path, """
+        import numba
+
+        @numba.njit(cache=True)
+        def g(x):
+            return x * 2.0 + 1.0
+    """)
+    _run(f"{path}\nimport nbmod; nbmod.g(1.0)")  # fill the cache
+    out = _run(f"""
+        {path}
+        import sys
+        from numba.core import caching
+        from analysis import _numba_start as s
+        assert s.defer_registries()
+        real, calls = caching.Cache._load_overload, []
+        def flaky(self, sig, ctx):
+            calls.append(1)
+            if len(calls) == 1:
+                raise RuntimeError("a pickle that needs a registry")
+            return real(self, sig, ctx)
+        caching.Cache._load_overload = flaky
+        import nbmod
+        print(nbmod.g(2.0), len(calls), all(m in sys.modules for m in {_REGISTRY_ONLY!r}))
+    """)
+    assert out == "5.0 2 True"  # retried the stock way, which refreshed first
+
+
+def test_defer_registries_stands_aside_without_the_parts_it_needs():
+    out = _run("""
+        from numba.core import caching
+        from analysis import _numba_start as s
+        del caching.Cache._load_overload
+        print(s.defer_registries(), getattr(caching.Cache.load_overload, "_imunoise_deferred", False))
+    """)
+    assert out == "False False"
