@@ -472,10 +472,15 @@ def prepare(
         bad = m if bad is None else (bad | m)
     a, b = _longest(n, breaks, bad)
     if b - a < min_samples:
+        # the findings that cut the recording, in the message itself: a refusal is all a caller
+        # may get to see (the CLI prints it alone, the report is not written)
+        why = [c.message for c in checks if c.severity != "info"]
+        why += [f"{c.channel}: {c.message}" for lst in ch_checks.values() for c in lst if c.severity != "info"]
+        if b - a == n:
+            raise ImunoiseError(f"only {n} samples (need {min_samples} for an Allan-variance fit)")
         raise ImunoiseError(
-            f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} samples "
-            f"(need {min_samples}); see gaps, NaN and saturation above" if checks else
-            f"only {b - a} clean samples (need {min_samples})"
+            f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} of {n} samples "
+            f"(need {min_samples})" + (": " + "; ".join(why) if why else "")
         )
     if (b - a) < n:
         frac = (b - a) / n

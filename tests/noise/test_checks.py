@@ -117,10 +117,17 @@ def test_refuses_when_nothing_usable():
     rec = _rec(n=5000)
     d = rec.data.copy()
     d[::100, 1] = np.nan  # a NaN every 100 samples: no clean run of 256
-    with pytest.raises(ImunoiseError, match="no usable stretch"):
+    with pytest.raises(ImunoiseError, match="no usable stretch") as e:
         checks.prepare(Recording(rec.t, d, rec.channels))
+    # the causes are in the refusal itself (nothing else reaches a user when the analysis stops)
+    msg = str(e.value)
+    assert "of 5000 samples" in msg and "50 row(s) with NaN" in msg and "gy: 50 NaN" in msg, msg
+    assert "above" not in msg and "sample rate" not in msg, msg  # no pointer to checks not shown; no info
     with pytest.raises(ImunoiseError):
         checks.prepare(Recording(np.zeros(10), np.zeros((10, 6))))
+    short = _rec(n=100)
+    with pytest.raises(ImunoiseError, match=r"^only 100 samples \(need 256"):
+        checks.prepare(short)
 
 
 def test_quantization_detected_with_step():
