@@ -71,7 +71,14 @@ def read(path, *, _row_groups=None, **_) -> Recording:
         if pa.types.is_timestamp(chunk.type) or pa.types.is_integer(chunk.type):
             raise InputError(path, f"expected numbers in SI units, found {chunk.type}", column=name)
         if chunk.null_count:
-            raise InputError(path, f"{chunk.null_count} missing value(s) (nulls)", column=name)
+            if name == tcol:
+                raise InputError(path, f"{chunk.null_count} missing timestamp(s) (nulls)", column=name)
+            # a missing sample (pandas writes NaN as null) is a NaN, as an empty CSV cell is: the
+            # checks report it and split the recording there
+            try:
+                return chunk.cast(pa.float64()).fill_null(float("nan")).to_numpy(zero_copy_only=False)
+            except (pa.ArrowException, ValueError) as e:
+                raise InputError(path, f"not numeric ({chunk.type}): {' '.join(str(e).split())[:120]}", column=name) from None
         if pa.types.is_float64(chunk.type) or pa.types.is_float32(chunk.type):
             dt = np.float64 if pa.types.is_float64(chunk.type) else np.float32
             return np.frombuffer(chunk.buffers()[1], dtype=dt, count=len(chunk), offset=chunk.offset * dt().itemsize)

@@ -207,6 +207,33 @@ def test_parquet_liberal(tmp_path, rec):
     assert io.read(tmp_path / "m.parquet").meta["file_meta"]["truth"] == {"N": 1.0}
 
 
+def test_parquet_nulls_are_nan_samples_but_refused_in_time(tmp_path, rec):
+    """pandas writes NaN as null: a missing sample reads as NaN (the checks split there, as for an
+    empty CSV cell); a missing timestamp is refused with its column named."""
+    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from analysis.noise import checks
+
+    df = pd.DataFrame({"t": rec.t, **{c: rec.data[:, j] for j, c in enumerate(rec.channels)}})
+    df.loc[100, "gx"] = np.nan
+    df.to_parquet(tmp_path / "nan.parquet")
+    assert pq.ParquetFile(tmp_path / "nan.parquet").metadata.row_group(0).column(1).statistics.null_count == 1
+    r = io.read(tmp_path / "nan.parquet")
+    assert np.isnan(r.data[100, 0]) and np.isfinite(np.delete(r.data[:, 0], 100)).all()
+    np.testing.assert_array_equal(r.data[:, 1:], rec.data[:, 1:])
+    prep = checks.prepare(r)
+    assert any(c.code == "nan" for c in prep.channel_checks["gx"])
+    t = pa.array(rec.t.tolist()[:50] + [None] + rec.t.tolist()[51:])
+    pq.write_table(pa.table({"t": t, "gx": rec.data[:, 0]}), tmp_path / "nant.parquet")
+    with pytest.raises(InputError, match=r"column t: 1 missing timestamp\(s\)"):
+        io.read(tmp_path / "nant.parquet")
+    pq.write_table(pa.table({"t": rec.t, "gx": pa.array(["x"] * 50 + [None] * (len(rec) - 50))}), tmp_path / "s.parquet")
+    with pytest.raises(InputError, match="column gx: not numeric"):
+        io.read(tmp_path / "s.parquet")
+
+
 def test_detection(tmp_path, rec):
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "manifest.json").write_text("{}")
