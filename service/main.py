@@ -7,6 +7,7 @@ shutdown it stops cleanly (recordings flushed, interrupted jobs queued again).
 from __future__ import annotations
 
 import logging
+import math
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, HTTPException, Request
@@ -26,10 +27,17 @@ def _where(loc) -> str:
     return ".".join(parts) or "body"
 
 
+def _non_finite(x) -> bool:
+    return isinstance(x, float) and not math.isfinite(x)
+
+
 def _validation_detail(exc: RequestValidationError) -> str:
     msgs = []
     for e in exc.errors()[:5]:
-        msgs.append(f"{_where(e.get('loc', ()))}: {e.get('msg', 'invalid')}")
+        msg = f"{_where(e.get('loc', ()))}: {e.get('msg', 'invalid')}"
+        if _non_finite(e.get("input")):  # NaN fails "greater than 0" too: say what it was
+            msg += f" (must be a finite number, not {e['input']})"
+        msgs.append(msg)
     return "; ".join(msgs) or "invalid request"
 
 
@@ -85,11 +93,24 @@ def create_app() -> FastAPI:
     return app
 
 
+def _strict(o):
+    """``o`` with every NaN and infinity as its name ("nan", "inf"): Python's JSON parser accepts
+    NaN, Infinity and 1e999 in a request, and an error list that echoes them back must still be
+    strict JSON (the response encoder refuses non-finite floats)."""
+    if _non_finite(o):
+        return str(o)
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, list):
+        return [_strict(v) for v in o]
+    return o
+
+
 def jsonable(errors):
     from fastapi.encoders import jsonable_encoder
 
     try:
-        return jsonable_encoder(errors)
+        return _strict(jsonable_encoder(errors))
     except Exception:
         return []
 
