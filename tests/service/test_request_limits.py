@@ -37,3 +37,32 @@ def test_non_finite_numbers_are_422_not_500(srv, c, method, path, body, where):
     detail = r.json()["detail"]
     assert where in detail, detail
     assert "finite" in detail or "must be" in detail or "should be" in detail, detail
+
+
+def test_the_same_baseline_set_at_once_is_no_500(srv, c, csv_small):
+    """Two PUTs of a device's first baseline at the same moment: both found no baseline and both
+    inserted one, and the loser of the unique device_id was a 500 IntegrityError. Now the later
+    one replaces the earlier, as a PUT does."""
+    import concurrent.futures as cf
+
+    import httpx
+
+    run = c.post("/api/v1/runs/upload", files={"file": ("race.csv", csv_small.read_bytes())}, headers=srv.auth)
+    assert run.status_code == 201, run.text
+    aid = c.post("/api/v1/analyses", json={"run_id": run.json()["id"]}, headers=srv.auth).json()["id"]
+    assert wait_analysis(c, aid)["state"] == "done"
+    codes = []
+    for k in range(8):
+        dev = c.post("/api/v1/devices", json={"name": f"race-{k}", "port": "/dev/null", "protocol": "csv"},
+                     headers=srv.auth).json()
+
+        def put(_):
+            with httpx.Client(base_url=srv.url, timeout=60) as cl:
+                return cl.put(f"/api/v1/devices/{dev['id']}/baseline", json={"analysis_id": aid}, headers=srv.auth)
+
+        with cf.ThreadPoolExecutor(8) as ex:
+            rs = list(ex.map(put, range(8)))
+        codes += [r.status_code for r in rs]
+        assert all(r.status_code == 200 for r in rs), [(r.status_code, r.text[:200]) for r in rs if r.status_code != 200]
+        assert c.get(f"/api/v1/devices/{dev['id']}/baseline").json()["analysis_id"] == aid
+    assert codes == [200] * 64

@@ -174,14 +174,23 @@ def set_baseline(device_id: PathId, body: BaselineSet, session: SessionDep):
     run = session.get(Run, a.run_id)
     if run is not None and run.device_id not in (None, device_id):
         raise HTTPException(422, f"analysis {a.id} is of a run of device {run.device_id}, not device {device_id}")
-    b = session.scalar(select(Baseline).where(Baseline.device_id == device_id))
-    if b is None:
-        b = Baseline(device_id=device_id, analysis_id=a.id, thresholds=body.thresholds)
-        session.add(b)
-    else:
-        b.analysis_id, b.thresholds = a.id, body.thresholds
-    session.commit()
-    return b
+    analysis_id = a.id
+    for attempt in range(2):
+        b = session.scalar(select(Baseline).where(Baseline.device_id == device_id))
+        if b is None:
+            b = Baseline(device_id=device_id, analysis_id=analysis_id, thresholds=body.thresholds)
+            session.add(b)
+        else:
+            b.analysis_id, b.thresholds = analysis_id, body.thresholds
+        try:
+            session.commit()
+            return b
+        except IntegrityError:
+            # another request inserted this device's first baseline between our look and our insert
+            # (device_id is unique): it is there now, so the second pass replaces it, as a PUT does
+            session.rollback()
+    raise HTTPException(409, f"the baseline of device {device_id} or analysis {analysis_id} changed during this "
+                             "request (deleted?); try again")
 
 
 @router.delete("/{device_id}/baseline", status_code=204, dependencies=[WriteAccess], responses=E404)
