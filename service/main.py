@@ -27,6 +27,48 @@ def _where(loc) -> str:
     return ".".join(parts) or "body"
 
 
+#: the largest request body of the JSON routes (a device, analysis options, a schedule: a few kB);
+#: uploads have their own limit (IMUNOISE_MAX_UPLOAD_BYTES) and are streamed to disk
+MAX_BODY_BYTES = 1024 * 1024
+#: the routes whose bodies BodyLimit leaves alone (they stream and limit them themselves)
+STREAMED = ("/api/v1/runs/upload",)
+
+
+def _too_large() -> str:
+    return (f"request body larger than {MAX_BODY_BYTES} bytes, the limit of this route "
+            "(recordings go to POST /api/v1/runs/upload)")
+
+
+class BodyLimit:
+    """ASGI middleware: a request body of more than :data:`MAX_BODY_BYTES` is refused with 413.
+
+    FastAPI reads a JSON body whole, and before the dependencies that check the token run, so
+    without a limit anyone could make the service hold gigabytes. A ``Content-Length`` over the
+    limit is answered at once, unread; a body without one is counted as it arrives."""
+
+    def __init__(self, app):
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope.get("path") in STREAMED:
+            return await self.app(scope, receive, send)
+        length = dict(scope.get("headers") or ()).get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > MAX_BODY_BYTES:
+            return await JSONResponse({"detail": _too_large()}, 413, headers={"Connection": "close"})(scope, receive, send)
+        seen = 0
+
+        async def counted():
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > MAX_BODY_BYTES:
+                    raise HTTPException(413, _too_large())
+            return message
+
+        return await self.app(scope, counted, send)
+
+
 def _non_finite(x) -> bool:
     return isinstance(x, float) and not math.isfinite(x)
 
@@ -69,6 +111,8 @@ def create_app() -> FastAPI:
     app.include_router(live.router, prefix=api)  # read-only data for the dashboard
     app.include_router(dashboard.router)  # the dashboard at / (web/), plotly.js from the package
     dashboard.mount(app)
+
+    app.add_middleware(BodyLimit)
 
     if settings.cors_origins:  # off unless asked for
         from fastapi.middleware.cors import CORSMiddleware

@@ -66,3 +66,31 @@ def test_the_same_baseline_set_at_once_is_no_500(srv, c, csv_small):
         assert all(r.status_code == 200 for r in rs), [(r.status_code, r.text[:200]) for r in rs if r.status_code != 200]
         assert c.get(f"/api/v1/devices/{dev['id']}/baseline").json()["analysis_id"] == aid
     assert codes == [200] * 64
+
+
+def test_a_huge_json_body_is_413_before_it_is_held(srv, c):
+    """Every request body but an upload's was read whole into memory, token or not (FastAPI reads
+    the body before the auth dependency runs): a 400 MB POST without a token grew the service by
+    800 MB. Bodies of the JSON routes are now limited (MAX_BODY_BYTES), by Content-Length up front
+    and by the bytes received when there is none."""
+    from service.main import MAX_BODY_BYTES
+
+    big = b'{"name": "' + b"x" * (MAX_BODY_BYTES + 10) + b'"}'
+    for headers in ({}, srv.auth):
+        r = c.post("/api/v1/devices", content=big, headers={**headers, **JSON})
+        assert r.status_code == 413, (r.status_code, r.text[:200])
+        assert "larger than" in r.json()["detail"] and str(MAX_BODY_BYTES) in r.json()["detail"]
+
+    def chunks():  # no Content-Length: counted as it arrives
+        yield b'{"name": "'
+        for _ in range(MAX_BODY_BYTES // 65536 + 2):
+            yield b"x" * 65536
+        yield b'"}'
+
+    r = c.post("/api/v1/devices", content=chunks(), headers={**srv.auth, **JSON})
+    assert r.status_code == 413, (r.status_code, r.text[:200])
+    assert "larger than" in r.json()["detail"]
+    # a body within the limit is read as before, and an upload keeps its own, larger limit
+    r = c.post("/api/v1/devices", content=b'{"name": "x"}', headers={**srv.auth, **JSON})
+    assert r.status_code == 422 and "port" in r.json()["detail"]
+    assert c.get("/api/v1/health").status_code == 200
