@@ -178,13 +178,13 @@ def run(args) -> int:
     from service.main import create_app
     from service.security import create_token
 
-    host, port = args.host or settings.host, args.port or settings.port
+    host, port = args.host or settings.host, settings.port if args.port is None else args.port
+    from service.cli.serve import check_port
+
+    check_port(host, port)  # before a token is made for a service that cannot start
     db.upgrade()
     with db.session_scope() as s:
         _, token = create_token(s, "demo")
-    from service.cli.serve import check_port
-
-    check_port(host, port)
     cfg = uvicorn.Config(create_app(), host=host, port=port, log_level="warning", timeout_graceful_shutdown=5)
     server = uvicorn.Server(cfg)
     base = f"http://{'127.0.0.1' if host in ('0.0.0.0', '::') else host}:{port}"

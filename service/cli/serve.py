@@ -15,9 +15,11 @@ def register(sub) -> None:
 
 
 def check_port(host: str, port: int) -> None:
-    """A one-line error for a port in use, before anything starts."""
+    """A one-line error for a port in use, or no port at all, before anything starts."""
     import socket
 
+    if not 1 <= port <= 65535:  # getaddrinfo wraps 99999 round; uvicorn's bind then raises a traceback
+        raise ValueError(f"cannot listen on {host}:{port}: not a port number (1 to 65535)")
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
     except socket.gaierror as e:
@@ -45,5 +47,5 @@ def serve(host: str, port: int) -> None:
 def run(args) -> int:
     from service.config import settings
 
-    serve(args.host or settings.host, args.port or settings.port)
+    serve(args.host or settings.host, settings.port if args.port is None else args.port)
     return 0

@@ -71,3 +71,14 @@ def test_demo_shows_a_device_a_run_and_its_analysis(tmp_path):
         assert (tmp_path / "data" / "reports" / "analysis-1.html").exists()
     else:
         assert p.returncode == 1 and "analysis engine not available" in out
+
+
+@pytest.mark.parametrize("port", ["99999", "65536", "-1", "0"])
+def test_serve_on_no_port_number_says_so(env, port):
+    """A port outside 1..65535 passed the port check (getaddrinfo wraps it) and uvicorn's bind
+    then printed a traceback ('OverflowError: bind(): port must be 0-65535')."""
+    for cmd in ("serve", "demo"):
+        p = imunoise(cmd, "--port", port, env=env, check=False, timeout=60)
+        assert p.returncode == 2, (cmd, p.returncode, p.stderr[-500:])
+        assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr[-800:]
+        assert f"cannot listen on 127.0.0.1:{port}: not a port number (1 to 65535)" in p.stderr, p.stderr
