@@ -240,6 +240,9 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
         elif len(found) > 1:
             raise InputError(path, f"{kind} columns in different units ({', '.join(sorted(found))}); "
                                    f"give {kind}_unit")
+    for kind, default in (("gyro", "rad/s"), ("accel", "m/s^2")):
+        if kind not in units and any((c[0] == "g") == (kind == "gyro") for c in channels):
+            inferred[f"{kind}_unit"] = f"{default} (assumed: no unit given)"
     time_col = chosen.get("t")
     time_int = False
     if time_col:

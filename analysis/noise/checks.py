@@ -18,7 +18,10 @@ whose statistics do not change. Each assumption is checked; every finding is a :
   white noise the rounding adds, ``step / sqrt(12 rate)``;
 - periodic disturbances: narrow spectral lines standing far above the local Welch PSD, with
   frequency and amplitude (the fit then carries them as extra terms so they do not bias B);
-- temperature (when recorded): its range, since bias follows it.
+- temperature (when recorded): its range, since bias follows it;
+- accelerometer units: at rest the three axes read gravity; a magnitude of 1 or 1000 means
+  samples in g or mg taken as m/s^2;
+- what the reader inferred (a generic CSV's column map and units), so a guess is never silent.
 """
 
 from __future__ import annotations
@@ -397,6 +400,15 @@ def line_avar(f_hz: float, rate: float, resolution_hz: float = 0.0):
     return fn
 
 
+def _accel_unit_suspect(norm: float) -> str | None:
+    """'g' or 'mg' when a static accelerometer's magnitude (taken as m/s^2) is gravity in those
+    units (within 20 %, wider than any scale error a working sensor has), else None."""
+    for unit, g in (("g", 1.0), ("mg", 1e3)):
+        if 0.8 * g < norm < 1.25 * g:
+            return unit
+    return None
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -441,6 +453,10 @@ def prepare(
     if data.dtype != np.float64:
         data = data.astype(np.float64)
     n = len(t)
+    inferred = recording.meta.get("inferred")
+    if isinstance(inferred, dict) and inferred:  # what a reader guessed (generic CSV): columns, units
+        checks.append(Check("read_as", "info", "read as: " + "; ".join(f"{k} = {v}" for k, v in inferred.items()),
+                            data={"inferred": {str(k): str(v) for k, v in inferred.items()}}))
     rate, breaks, drop = _timestamps(t, data, checks)
     if drop.size:
         keep = np.ones(n, dtype=bool)
@@ -523,10 +539,22 @@ def prepare(
                                       f"first at {t_first:.6g} s into the stretch (motion or vibration)",
                                       c, {"windows": cnt, "first_s": t_first, "max_ratio": ratio}))
     acc = [j for j, c in enumerate(want) if sensor_of(c) == "accel"]
+    unit = None
+    if len(acc) == 3 and ws.shape[0] >= 1:
+        # units: at rest the three axes read gravity, 9.81 m/s^2; in g or mg they read 1 or 1000
+        gm = float(np.linalg.norm(ws[:, acc].sum(axis=0) / (ws.shape[0] * L) + wref[acc]))
+        unit = _accel_unit_suspect(gm)
+        if unit:
+            checks.append(Check("accel_units", "warning",
+                                f"the accelerometers read {gm:.4g} m/s^2 at rest, where gravity gives {units.G0:.4g}: "
+                                f"the samples look like {unit}, not m/s^2, and every accelerometer term would come out "
+                                f"{1.0 / (units.G0 * (1.0 if unit == 'g' else 1e-3)):.3g} times its true value "
+                                f"(for a generic CSV give accel_unit={unit}, e.g. -O accel_unit={unit})",
+                                data={"norm": gm, "looks_like": unit}))
     if len(acc) == 3 and ws.shape[0] >= 100:
         bm, _ = _blocks_from_windows(ws[:, acc], wref[acc], L, 100)
         g = np.linalg.norm(bm, axis=1)
-        if np.all(g > 1.0):
+        if np.all(g > (0.0 if unit else 1.0)):  # a direction needs gravity; in g units it is ~1
             u = bm / g[:, None]
             tilt = float(np.degrees(np.arccos(np.clip((u @ u.T).min(), -1.0, 1.0))))  # widest pair of blocks
             gm = float(np.median(g))

@@ -213,3 +213,51 @@ def test_line_avar_matches_a_sampled_sinusoid():
     want = A**2 * checks.line_avar(f0, RATE)(r.tau)
     sel = r.tau < 10
     np.testing.assert_allclose(r.dev[sel] ** 2, want[sel], rtol=0.05, atol=1e-4 * A**2)
+
+
+@pytest.mark.parametrize("unit, factor", [("g", 1.0 / 9.80665), ("mg", 1e3 / 9.80665), (None, 1.0)])
+def test_accelerometer_units_that_look_like_g_or_mg_are_flagged(unit, factor):
+    """Samples in g or mg read as m/s^2 put every accelerometer term off by 10x or 100x: at rest
+    the three axes give gravity, so the magnitude tells (even on a minute of data)."""
+    rec = static_recording(60, RATE, seed=4)
+    d = rec.data.copy()
+    acc = [j for j, c in enumerate(rec.channels) if c[0] == "a"]
+    d[:, acc] *= factor
+    p = checks.prepare(Recording(rec.t, d, rec.channels))
+    found = [c for c in p.checks if c.code == "accel_units"]
+    if unit is None:
+        assert not found
+        return
+    assert len(found) == 1 and found[0].severity == "warning", [c.message for c in p.checks]
+    assert found[0].data["looks_like"] == unit and f"accel_unit={unit}" in found[0].message
+    assert found[0].data["norm"] == pytest.approx(9.80665 * factor, rel=0.01)
+
+
+def test_a_long_recording_in_g_still_gets_its_gravity_direction_checked():
+    rec = static_recording(300, RATE, seed=5)
+    d = rec.data.copy()
+    d[:, 3:] /= 9.80665
+    p = checks.prepare(Recording(rec.t, d, rec.channels))
+    assert {"accel_units", "gravity"} <= codes(p.checks)
+
+
+def test_what_a_reader_inferred_is_reported(tmp_path):
+    from analysis import io
+
+    rec = static_recording(30, RATE, seed=6)
+    path = tmp_path / "g.csv"
+    with open(path, "w") as f:
+        f.write("time_ms,wx,wy,wz,acc_x [g],acc_y [g],acc_z [g]\n")
+        for i in range(len(rec)):
+            g = rec.data[i, :3]
+            a = rec.data[i, 3:] / 9.80665
+            f.write(f"{rec.t[i] * 1e3:.3f}," + ",".join(f"{v:.9g}" for v in (*g, *a)) + "\n")
+    r = io.read(path)
+    assert r.meta["inferred"]["gyro_unit"] == "rad/s (assumed: no unit given)"
+    assert r.meta["inferred"]["accel_unit"] == "g (from the column name)"
+    p = checks.prepare(r)
+    read_as = [c for c in p.checks if c.code == "read_as"]
+    assert len(read_as) == 1 and read_as[0].severity == "info"
+    assert "gx = wx" in read_as[0].message and "gyro_unit = rad/s (assumed" in read_as[0].message
+    assert "accel_units" not in codes(p.checks)  # converted from g by the column names' unit
+    assert "read_as" not in codes(checks.prepare(rec).checks)  # nothing guessed, nothing said
