@@ -253,6 +253,15 @@ def fit(
                 "(no motion turns it by 10 deg or more) and no constant-rate segment at a known rate was "
                 "given; turn it between rests, or use --model simplified"
             )
+        if not use_gravity_rotations and not rates_used and not has_angle:
+            # the IMU rotates, but the rotations between rests are switched off: only known motion is left
+            sat = f" ({_saturation_text(saturated, n_motions)})" if saturated else ""
+            raise CalibrationError(
+                "gyroscope scale and misalignment (S_g, M_g): the rotations between rests are not used "
+                "(--no-gravity-rotations, use_gravity_rotations=False) and no known rotation angle or known "
+                f"constant rate was given{sat}; give them with --rotations FILE, use the rotations between rests, "
+                "or use --model simplified"
+            )
         if rotations and rotations.get("rates") is None and det.constant_rate:
             notes.append(f"{len(det.constant_rate)} constant-rate segment(s) found but no known rates given: not used")
         try:

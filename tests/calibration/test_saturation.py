@@ -105,3 +105,18 @@ def test_saturated_turntable_segment_is_named_as_such():
     rec = motion_recording(turntable_sequence(1.0, spin_s=6.0, rest_s=2.5, rng=rng), 100.0, m, seed=rng)
     with pytest.raises(C.CalibrationError, match=r"channel g[xyz] is saturated in constant-rate segment \d"):
         C.fit(rec, poses=[s["up"] for s in rec.meta["truth"]["segments"] if s["kind"] == "rest"])
+
+
+def test_no_gravity_rotations_without_known_motion_names_the_option():
+    # the IMU does rotate between rests, but use_gravity_rotations=False (--no-gravity-rotations) leaves
+    # only known angles and known rates, and none was given: the message must say that, not "no rotation
+    # between rests", and must not blame (or repeat itself about) a saturated gyro
+    for full_scale in (None, 3.6):
+        _, rec = _tumble(full_scale)
+        with pytest.raises(C.CalibrationError) as e:
+            C.fit(rec, poses=UPS, use_gravity_rotations=False)
+        msg = str(e.value)
+        assert "--no-gravity-rotations" in msg and "known" in msg, msg
+        assert "no rotation between rests" not in msg and "never rotates" not in msg, msg
+        assert msg.count("gyroscope scale and misalignment") == 1, msg
+        assert "cannot determine them" not in msg, msg
