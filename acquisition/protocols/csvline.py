@@ -7,14 +7,15 @@ e.g. ``"time,gx,gy,gz,ax,ay,az,temp"``; names are ``gx gy gz ax ay az`` (require
 counter, ``counter_bits`` wide) and ``_`` for a column to ignore. Values are taken in the
 protocol's units, i.e. SI unless the device configuration's ``units`` say otherwise.
 
-Counting: a line that does not parse (wrong number of fields, a non-number, a line cut short,
-longer than ``max_frame``) is discarded as a resync; a header line (every field a word) and
-``#`` comments count as ``frames_other``. The format has no checksum, so ``checksum_errors``
+Counting: a line that does not parse (wrong number of fields, a non-number, a counter that is
+not a whole number >= 0, a line cut short, longer than ``max_frame``) is discarded as a resync; a
+header line (every field a word) and ``#`` comments count as ``frames_other``. The format has no checksum, so ``checksum_errors``
 stays 0.
 """
 
 from __future__ import annotations
 
+import math
 import re
 
 from analysis.si import TIME_UNITS
@@ -25,6 +26,12 @@ _REQUIRED = ("gx", "gy", "gz", "ax", "ay", "az")
 _KNOWN = set(_REQUIRED) | {"temp", "time", "counter", "_"}
 _TIME_SCALE = TIME_UNITS
 _WORD = re.compile(rb"^[A-Za-z_][A-Za-z0-9_ ./^()\[\]-]*$")
+
+
+def _packet_number(x: float) -> bool:
+    """A counter value a device can send: a whole number from 0 up (below 2^63, an int64). The
+    negative values -1 and -2 are also the parsers' markers for "no counter" and "lost frame"."""
+    return math.isfinite(x) and 0 <= x < 2.0**63 and x == int(x)
 
 
 class CsvParser(Parser):
@@ -98,6 +105,8 @@ class CsvParser(Parser):
                 v = [float(p) if n != "_" else 0.0 for p, n in zip(parts, self.fields)]
             except ValueError:
                 v = None
+            if v is not None and "counter" in self._idx and not _packet_number(v[self._idx["counter"]]):
+                v = None  # nan, inf, negative or fractional: no packet number, the line is damaged
             if v is not None:
                 ix = self._idx
                 out.append(Sample(

@@ -186,3 +186,29 @@ def test_a_silent_port_is_reopened_without_counting_a_disconnect(sims, tmp_path)
     c = rec.status()["counters"]
     assert c["frames_ok"] == st["sent"] and c["disconnects"] == 0 and c["reconnects"] == 0
     assert manifest(tmp_path / "run")["stall_reopens"] >= 2
+
+
+def test_a_csv_line_with_a_nan_counter_does_not_stop_the_recording(tmp_path):
+    # a real pty pair, written line by line as a logger would; one line's counter is "nan"
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        rec = Recorder(DeviceConfig(os.ttyname(slave), "csv", 115200, rate_hz=100.0,
+                                    options={"fields": "counter,gx,gy,gz,ax,ay,az"}), tmp_path / "run")
+        rec.start()
+        assert wait_for(lambda: rec.status()["connected"], 5)
+        for k in range(120):
+            os.write(master, b"nan,0,0,0,0,0,9.8\n" if k == 60 else f"{k},0.001,0,0,0,0,9.8\n".encode())
+            time.sleep(0.005)
+        assert wait_for(lambda: rec.status()["counters"]["frames_ok"] == 119, 5)
+        rec.stop()
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert rec.error is None and rec.status()["state"] == "stopped"
+    c = rec.status()["counters"]
+    assert c["resyncs"] == 1 and c["samples_missing"] == 1  # the counter says which one
+    assert len(aio.read(tmp_path / "run")) == 119

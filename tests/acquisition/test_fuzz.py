@@ -103,3 +103,22 @@ def test_checksum_damage_is_counted_exactly(name, bad, noise_after, cuts):
     assert c.frames_ok == 40 - len(bad)
     assert c.resyncs == len(noise_after)
     assert [is_lost(s) for s in out] == [k in bad for k in range(40)]
+
+
+
+_TOKENS = st.sampled_from(["0", "1", "7", "-1", "-2", "-2.5", "1e300", "-1e300", "nan", "NaN", "inf", "-inf",
+                           "Infinity", "x", "", "1e", "18446744073709551616"])
+
+
+@FUZZ
+@given(lines=st.lists(st.one_of(st.lists(_TOKENS, min_size=9, max_size=9), st.lists(_TOKENS, max_size=11)),
+                      max_size=30),
+       cuts=st.lists(st.integers(0, 10**4), max_size=20))
+def test_csv_with_every_column_never_raises(lines, cuts):
+    # the default layout has no counter: here a counter and a time column holding any number text
+    data = b"".join(",".join(t).encode() + b"\n" for t in lines)
+    p = make_parser("csv", fields="time,counter,gx,gy,gz,ax,ay,az,temp")
+    out = []
+    for c in split(data, cuts):
+        out += p.feed(c)
+    check_consistent(p, out, len(data))  # csv has no checksum: no sample may look like a lost frame

@@ -182,6 +182,16 @@ def test_csv_fields_header_and_garbage():
         make_parser("csv", fields="gx,gy,gz,ax,ay,az,speed")
 
 
+
+def test_csv_counter_that_is_no_packet_number_is_a_damaged_line():
+    # float() takes "nan" and "inf", and int() of them raised out of feed(), stopping the recording;
+    # -2 (or -2.5) came out as the lost-frame marker, -1 as "no counter"
+    p = make_parser("csv", fields="counter,gx,gy,gz,ax,ay,az")
+    lines = [b"1", b"nan", b"-inf", b"2", b"Infinity", b"-2", b"-2.5", b"-1", b"3.5", b"1e300", b"3"]
+    out = feed_chunked(p, b"".join(c + b",0,0,0,0,0,9.8\n" for c in lines), hi=7)
+    assert [s.counter for s in out] == [1, 2, 3]
+    assert p.counters.frames_ok == 3 and p.counters.resyncs == 2  # one per run of damaged lines
+
 ENCODERS = {
     "vectornav": (lambda i: vn.encode("VNIMU", gyro=G, accel=A, crc=i % 2 == 0), vn.corrupt_checksum),
     "xsens": (lambda i: xs.encode(gyro=G, accel=A, temp=25.0, counter=i, stf=i * 10, fmt=i % 4,
