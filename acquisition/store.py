@@ -134,6 +134,15 @@ class RunStore:
     # -- opening --------------------------------------------------------------------------------
     def open(self) -> dict:
         """Create or continue the run; returns the manifest. Raises StoreError."""
+        # Paid now, not in the first flush: importing pyarrow.parquet, and the pandas that
+        # pyarrow imports on its first conversion of numpy arrays, take 1 s and more on a busy
+        # machine, a delay on the first samples' way to disk, against the crash-loss bound.
+        import pyarrow as pa
+        import pyarrow.parquet  # noqa: F401
+
+        schema = _schema()
+        pa.Table.from_pydict({f.name: np.empty(0, f.type.to_pandas_dtype()) for f in schema}, schema=schema)
+
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
             self.data_dir.mkdir(exist_ok=True)

@@ -17,7 +17,8 @@ Host clock (no device time: VectorNav ASCII, plain CSV)
     a whole window, nudges it forward (half way; latency jitter averages out). The rate is the
     slope between the least-late points of the oldest and newest of up to 64 windows (10 s
     each once warm), so its error shrinks like (latency jitter) / (baseline). Without a
-    configured rate the first second of samples is held back to estimate it.
+    configured rate the first half second of samples is held back to estimate it (``WARMUP_S``;
+    it counts against the 1 s a crash may lose).
 
 Missing samples, in order of preference: a packet counter (wrap-around aware), the device time
 step (``round(dt * rate) - 1``), and for the host clock a lateness above ``gap_threshold_s``
@@ -63,6 +64,10 @@ class Timebase:
 
     WINDOWS = 64
     MAX_WINDOW_S = 10.0
+    #: without a configured rate, samples are held this long (s) to estimate it (refined later by
+    #: the windows); held samples are not yet on disk, so this, the look-ahead, the batching and
+    #: the recorder's flush interval together must stay under the 1 s loss bound of a crash
+    WARMUP_S = 0.5
 
     def __init__(self, *, nominal_rate_hz=None, device_time_wrap=None, counter_bits=None,
                  gap_threshold_s: float = 0.25, max_device_jump_s: float = 60.0,
@@ -353,7 +358,7 @@ class Timebase:
         h = np.array([p[1] for p in self._pending])
         k = np.cumsum(n) - 1  # index of each batch's last sample
         span = h[-1] - h[0]
-        if span >= 1.0 and k[-1] - k[0] >= 10:
+        if span >= self.WARMUP_S and k[-1] - k[0] >= 10:
             r0 = (k[-1] - k[0]) / span
             # refine on the lower envelope: the least-late batch of each half
             late = h - k / r0
@@ -361,9 +366,9 @@ class Timebase:
             a = np.flatnonzero(h < mid)
             b = np.flatnonzero(h >= mid)
             ia, ib = a[np.argmin(late[a])], b[np.argmin(late[b])]
-            r1 = (k[ib] - k[ia]) / (h[ib] - h[ia]) if h[ib] - h[ia] >= 0.5 else r0
+            r1 = (k[ib] - k[ia]) / (h[ib] - h[ia]) if h[ib] - h[ia] >= 0.5 * self.WARMUP_S else r0
             self.rate = float(r1 if 0.5 < r1 / r0 < 2.0 else r0)
-        elif (span >= 5.0 or force) and span > 0 and k[-1] - k[0] >= 1:
+        elif (span >= self.WARMUP_S or force) and span > 0 and k[-1] - k[0] >= 1:
             self.rate = float((k[-1] - k[0]) / span)
         elif force and k[-1] >= 1 and span > 0:
             self.rate = float(k[-1] / span)

@@ -59,6 +59,31 @@ def test_kill_9_loses_at_most_one_second_then_the_run_continues(sims, tmp_path):
     assert_restart_gap(man, t_before[-1], r2.t[len(t_before)])
 
 
+
+@pytest.mark.parametrize("at_s", [1.3, 1.8])
+def test_kill_9_in_the_first_seconds_also_loses_at_most_one_second(sims, tmp_path, at_s):
+    """A host-clock device (VectorNav ASCII) without --rate: the samples held back while the rate
+    is estimated count against the loss bound too (it held the first 1 s, and the first flush
+    imported pyarrow: a kill at 2 s lost everything)."""
+    link = tmp_path / "imu0"
+    sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=30.0, link=str(link), wait_for_reader=True)
+    run = tmp_path / "run"
+    p = popen(acquire_cmd("--port", link, "--protocol", "vectornav", "--run-dir", run, "--status-every", 0))
+    try:
+        assert wait_for(lambda: (run / "manifest.json").exists(), 20), p.stderr.read() if p.poll() is not None else ""
+        sim.start()
+        assert wait_for(lambda: sim.sim.stats()["sent"] >= at_s * RATE, 15, step=0.002)
+        sent = sim.sim.stats()["sent"]
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    sim.stop()
+    kept = len(aio.read(run)) if any((run / "data").glob("*.parquet")) else 0
+    lost = sent - kept
+    assert 0 <= lost <= RATE * 1.0 + 20, f"kill -9 at {at_s} s lost {lost} of {sent} samples ({lost / RATE:.2f} s)"
+
 def assert_restart_gap(man, t_last, t_first):
     """One "restart" gap from the last sample before to the first after, counted at the rate."""
     gaps = [g for g in man["gaps"] if g["reason"] == "restart"]
