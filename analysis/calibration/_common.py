@@ -12,7 +12,35 @@ AXES = ("x", "y", "z")
 
 
 class CalibrationError(ImunoiseError, ValueError):
-    """The data cannot determine what was asked; the message says which parameter and why."""
+    """The data cannot determine what was asked; the message says which parameter and why.
+
+    ``str()`` is the whole one-line message. Errors of :func:`analysis.calibration.lsq.solve` and
+    :func:`~analysis.calibration.lsq.diagnose` also carry its parts, for a caller that words the
+    failure in its own terms: ``what`` (the problem, e.g. ``"gyroscope scale and misalignment"``),
+    ``reason`` (what the data cannot determine and why, e.g. ``"6 equations for 9 parameters
+    (...)"``), ``context`` (what the problem had, e.g. how many motions) and ``advice`` (what to
+    record instead); each None when not given. The message is
+    ``"<what>: <reason> (<context>; <advice>)"``.
+    """
+
+    def __init__(self, message: str, *, what: str | None = None, reason: str | None = None,
+                 context: str | None = None, advice: str | None = None):
+        super().__init__(message)
+        self.what, self.reason, self.context, self.advice = what, reason, context, advice
+
+    @classmethod
+    def of(cls, what: str, reason: str, *, context: str | None = None, advice: str | None = None,
+           hint: str = "") -> "CalibrationError":
+        """``"<what>: <reason><suffix>"``: the suffix is `` (<context>; <advice>)`` from the parts
+        given, or ``hint`` as is when neither is."""
+        suffix = hint_text(context, advice) or hint
+        return cls(f"{what}: {reason}{suffix}", what=what, reason=reason, context=context, advice=advice)
+
+
+def hint_text(context: str | None, advice: str | None) -> str:
+    """`` (<context>; <advice>)``, or with the one given, or ``""``."""
+    parts = [p for p in (context, advice) if p]
+    return f" ({'; '.join(parts)})" if parts else ""
 
 
 def sensor_block(recording, sensor: str) -> np.ndarray:

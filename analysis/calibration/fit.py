@@ -271,9 +271,9 @@ def fit(
         except CalibrationError as e:
             if not saturated:
                 raise
-            # the solver's advice (rotate about all three axes) is not what is wrong here
-            why = str(e).replace("gyroscope scale and misalignment: ", "", 1)
-            why = why.replace("; rotate about all three axes, with axes that are not vertical", "")
+            # the solver's advice (rotate about all three axes) is not what is wrong here: its reason and
+            # what it had, without the advice
+            why = (e.reason + (f" ({e.context})" if e.context else "")) if e.reason else str(e)
             raise CalibrationError(
                 f"gyroscope scale and misalignment (S_g, M_g): {_saturation_text(saturated, n_motions)}; "
                 f"the {len(motions)} unsaturated motion(s) left cannot determine them ({why}). Use a larger gyro "

@@ -218,10 +218,10 @@ def fit_motion(
     grav = [m for m in motions if use_gravity]
     ang = [m for m in motions if m.angle is not None]
     if not grav and not ang and not rates:
-        raise CalibrationError(
-            "gyroscope scale and misalignment (S_g, M_g): no rotation between rests and no "
-            "constant-rate segment at a known rate; turn the IMU between rests, or use --model simplified"
-        )
+        what = "gyroscope scale and misalignment (S_g, M_g)"
+        why = "no rotation between rests and no constant-rate segment at a known rate"
+        advice = "turn the IMU between rests, or use --model simplified"
+        raise CalibrationError(f"{what}: {why}; {advice}", what=what, reason=why, advice=advice)
     E_m = mis_basis(form)
     names = [f"S_g{a}" for a in AXES] + mis_names(form, "g")
     nT = len(names)
@@ -320,12 +320,9 @@ def fit_motion(
             blocks.append(Jr_)
         return np.concatenate(blocks)
 
-    hint = (
-        f" ({len(grav)} rotation(s) between rests, {len(ang)} known angle(s), {len(rates)} known rate(s); "
-        "rotate about all three axes, with axes that are not vertical)"
-    )
-    r = solve(fun, np.zeros(p), names, jac=jac, what="gyroscope scale and misalignment", hint=hint,
-              max_sigma=MAX_SIGMA)
+    r = solve(fun, np.zeros(p), names, jac=jac, what="gyroscope scale and misalignment", max_sigma=MAX_SIGMA,
+              context=f"{len(grav)} rotation(s) between rests, {len(ang)} known angle(s), {len(rates)} known rate(s)",
+              advice="rotate about all three axes, with axes that are not vertical")
     s, mm = split(r.x)
     M = build_T(np.zeros(3), mm, form) - np.eye(3)
     sM = np.zeros((3, 3))

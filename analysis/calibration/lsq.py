@@ -54,21 +54,29 @@ class LsqResult:
         }
 
 
-def diagnose(J: np.ndarray, names: list[str], what: str, hint: str = "", max_condition: float = MAX_CONDITION) -> float:
+def diagnose(J: np.ndarray, names: list[str], what: str, hint: str = "", max_condition: float = MAX_CONDITION, *,
+             context: str | None = None, advice: str | None = None) -> float:
     """Condition number of the column-scaled ``J``; raise naming the undetermined parameters.
+
+    The message ends with ``hint``, or, when ``context`` or ``advice`` is given, with
+    `` (<context>; <advice>)`` built from them.
 
     Raises
     ------
     CalibrationError
-        ``"<what>: the data cannot determine <names> (...) <hint>"``.
+        ``"<what>: the data cannot determine <names> (...) <hint>"``, with the parts ``what``,
+        ``reason`` (the text between), ``context`` and ``advice`` as attributes.
     """
+    def fail(reason):
+        return CalibrationError.of(what, reason, context=context, advice=advice, hint=hint)
+
     m, p = J.shape
     cn = np.linalg.norm(J, axis=0)
     zero = [names[i] for i in range(p) if not cn[i] > 0]
     if zero:
-        raise CalibrationError(f"{what}: the data cannot determine {', '.join(zero)} (no equation involves it){hint}")
+        raise fail(f"the data cannot determine {', '.join(zero)} (no equation involves it)")
     if m < p:
-        raise CalibrationError(f"{what}: {m} equations for {p} parameters ({', '.join(names)}){hint}")
+        raise fail(f"{m} equations for {p} parameters ({', '.join(names)})")
     Js = J / cn
     sv, vt = np.linalg.svd(Js, full_matrices=False)[1:]
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
@@ -76,10 +84,7 @@ def diagnose(J: np.ndarray, names: list[str], what: str, hint: str = "", max_con
         v = vt[-1]
         order = np.argsort(-np.abs(v))
         bad = [names[i] for i in order if abs(v[i]) >= 0.25 * abs(v[order[0]])][:4]
-        raise CalibrationError(
-            f"{what}: the data cannot determine {', '.join(bad)} separately "
-            f"(condition number {cond:.2g}){hint}"
-        )
+        raise fail(f"the data cannot determine {', '.join(bad)} separately (condition number {cond:.2g})")
     return cond
 
 
@@ -94,6 +99,8 @@ def solve(
     max_condition: float = MAX_CONDITION,
     method: str = "trf",
     max_sigma: dict | None = None,
+    context: str | None = None,
+    advice: str | None = None,
 ) -> LsqResult:
     """Minimise ``sum(fun(x)^2)`` and return the estimate with its covariance.
 
@@ -108,6 +115,10 @@ def solve(
         Analytic Jacobian ``jac(x) -> (m, p)`` or a finite-difference scheme.
     what, hint : str
         Prefix and suffix of a failure message.
+    context, advice : str, optional
+        The suffix in two parts, `` (<context>; <advice>)``, instead of ``hint``: what the problem
+        had and what to record instead, kept apart on the :class:`CalibrationError` raised (its
+        ``what``, ``reason``, ``context``, ``advice``) for a caller that words the failure itself.
     max_sigma : dict, optional
         Parameter-name prefix -> largest 1-sigma that still counts as determined (e.g.
         ``{"S_": 0.01}``: a scale known only to 1 % is not a calibration).
@@ -115,14 +126,15 @@ def solve(
     x0 = np.asarray(x0, dtype=float)
     r0 = np.asarray(fun(x0))
     if not np.all(np.isfinite(r0)):
-        raise CalibrationError(f"{what}: the residuals are not finite at the starting point")
+        why = "the residuals are not finite at the starting point"
+        raise CalibrationError(f"{what}: {why}", what=what, reason=why, context=context, advice=advice)
     # check the problem before solving: an undetermined parameter makes the solver wander
     J0 = jac(x0) if callable(jac) else _fd_jac(fun, x0, r0)
-    diagnose(J0, names, what, hint, max_condition)
+    diagnose(J0, names, what, hint, max_condition, context=context, advice=advice)
     res = least_squares(fun, x0, jac=jac, method=method, x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=200)
     r = res.fun
     J = res.jac if not callable(jac) else jac(res.x)
-    cond = diagnose(J, names, what, hint, max_condition)
+    cond = diagnose(J, names, what, hint, max_condition, context=context, advice=advice)
     m, p = J.shape
     dof = m - p
     s2 = float(r @ r / dof) if dof > 0 else 1.0
@@ -134,7 +146,8 @@ def solve(
         bad = [f"{n} (1-sigma {sg:.2g})" for n, sg in zip(names, sigma)
                if any(n.startswith(k) and sg > v for k, v in max_sigma.items())]
         if bad:
-            raise CalibrationError(f"{what}: the data cannot determine {', '.join(bad[:4])}{hint}")
+            raise CalibrationError.of(what, f"the data cannot determine {', '.join(bad[:4])}", context=context,
+                                      advice=advice, hint=hint)
     return LsqResult(
         x=res.x,
         cov=cov,

@@ -120,3 +120,28 @@ def test_no_gravity_rotations_without_known_motion_names_the_option():
         assert "no rotation between rests" not in msg and "never rotates" not in msg, msg
         assert msg.count("gyroscope scale and misalignment") == 1, msg
         assert "cannot determine them" not in msg, msg
+
+
+def test_solver_errors_carry_their_parts():
+    # the saturation message is built from the parts of the solver's error (what, reason, context,
+    # advice), not by editing its text: the message of the parts is the error's text
+    from analysis.calibration.lsq import diagnose
+
+    J = np.array([[1.0, 0.0], [2.0, 0.0]])
+    with pytest.raises(C.CalibrationError) as e:
+        diagnose(J, ["a", "b"], "the problem", context="2 rests", advice="rest longer")
+    err = e.value
+    assert (err.what, err.reason, err.context, err.advice) == (
+        "the problem", "the data cannot determine b (no equation involves it)", "2 rests", "rest longer")
+    assert str(err) == "the problem: the data cannot determine b (no equation involves it) (2 rests; rest longer)"
+    with pytest.raises(C.CalibrationError) as e:
+        diagnose(J[:1], ["a", "b"], "the problem", hint=" (as before)")
+    assert str(e.value) == "the problem: the data cannot determine b (no equation involves it) (as before)"
+    assert e.value.reason == "the data cannot determine b (no equation involves it)" and e.value.advice is None
+
+    _, rec = _tumble(2.7)
+    with pytest.raises(C.CalibrationError) as e:
+        C.fit(rec, poses=UPS)
+    msg = str(e.value)
+    assert re.search(r"cannot determine them \(6 equations for 9 parameters \(S_gx, [^)]*\) "
+                     r"\(3 rotation\(s\) between rests, 0 known angle\(s\), 0 known rate\(s\)\)\)\. Use a larger", msg), msg
