@@ -90,6 +90,32 @@ def device_config(acq, dev: Device):
     return acq.DeviceConfig(**kw)
 
 
+INTERRUPTED = "the service stopped during this recording; the data up to then is kept"
+
+
+def read_back(run: Run, counters: dict | None) -> Exception | None:
+    """Fill ``run``'s counters (the manifest's, else ``counters``), size, samples, rate, duration and
+    channels from its run directory; returns why the directory cannot be read, or None."""
+    from service.engine import describe
+
+    run_dir = settings.runs_dir / run.path
+    manifest = run_dir / "manifest.json"
+    if manifest.exists():
+        try:
+            counters = json.loads(manifest.read_text()).get("counters", counters)
+        except (OSError, ValueError):
+            pass
+    run.counters = counters
+    try:
+        run.size_bytes = sum(p.stat().st_size for p in run_dir.rglob("*") if p.is_file()) if run_dir.exists() else 0
+        meta = describe(run_dir, "rundir")
+    except Exception as e:
+        return e
+    run.samples, run.rate_hz, run.duration_s, run.channels = (
+        meta["samples"], meta["rate_hz"], meta["duration_s"], meta["channels"])
+    return None
+
+
 class Recordings:
     """The recorders running in this process, by run id."""
 
@@ -101,13 +127,37 @@ class Recordings:
 
     # -- state at start ------------------------------------------------------------------------
     @staticmethod
-    def mark_interrupted() -> None:
+    def mark_interrupted() -> list[int]:
+        """Runs a dead service left 'recording' become 'interrupted'; returns their ids (their
+        metadata is read back from their run directories by :meth:`read_back_interrupted`)."""
+        ids = []
         with db.session_scope() as s:
             for r in s.scalars(select(Run).where(Run.state == "recording")):
                 r.state, r.stopped_at = "interrupted", r.stopped_at or utcnow()
-                r.error = "the service stopped during this recording; the data up to then is kept"
+                r.error = INTERRUPTED
+                ids.append(r.id)
                 if r.schedule_run_id and (sr := s.get(ScheduleRun, r.schedule_run_id)) and sr.state == "recording":
                     sr.state, sr.error, sr.finished_at = "failed", r.error, utcnow()
+        return ids
+
+    @staticmethod
+    def read_back_interrupted(ids: list[int]) -> None:
+        """What the run directories of interrupted runs hold (samples, rate, duration, channels,
+        counters, size), as a run that ended normally has it; a service killed mid-run left them
+        empty. Run in a thread at start: reading a long run takes a moment."""
+        for run_id in ids:
+            try:
+                with db.session_scope() as s:
+                    run = s.get(Run, run_id)
+                    if run is None or run.state != "interrupted":
+                        continue
+                    err = read_back(run, run.counters)
+                    if err is not None:
+                        run.error = f"{INTERRUPTED}; the recording cannot be read: {scrub(' '.join(str(err).split()))}"
+                    elif not run.samples:
+                        run.error = "the service stopped during this recording, before any sample was recorded"
+            except Exception:
+                log.exception("reading back interrupted run %s", run_id)
 
     # -- start / stop --------------------------------------------------------------------------
     def start(self, device_id: int, duration_s: float | None, *, analyse: bool = False,
@@ -214,35 +264,22 @@ class Recordings:
         self._finish(run_id, st, error, options, stopping)
 
     def _finish(self, run_id: int, st: dict, error: str | None, options: dict, stopping: bool) -> None:
-        from service.engine import describe
-
         with db.session_scope() as s:
             run = s.get(Run, run_id)
             if run is None:
                 return
             run.stopped_at = utcnow()
             run_dir = settings.runs_dir / run.path
-            counters = st.get("counters")
-            manifest = run_dir / "manifest.json"
-            if manifest.exists():
-                try:
-                    counters = json.loads(manifest.read_text()).get("counters", counters)
-                except (OSError, ValueError):
-                    pass
-            run.counters = counters
-            run.size_bytes = sum(p.stat().st_size for p in run_dir.rglob("*") if p.is_file()) if run_dir.exists() else 0
+            e = read_back(run, st.get("counters"))
+            counters = run.counters
             written = (counters or {}).get("samples_written")
-            try:
-                meta = describe(run_dir, "rundir")
-                run.samples, run.rate_hz, run.duration_s, run.channels = (
-                    meta["samples"], meta["rate_hz"], meta["duration_s"], meta["channels"])
-                if not meta["samples"]:
+            if e is None:
+                if not run.samples:
                     error = error or no_samples(run.device, counters, st, run_dir)
-            except Exception as e:
-                if not written:  # nothing reached the disk: say why, from the device's side
-                    error = error or no_samples(run.device, counters, st, run_dir)
-                else:
-                    error = error or f"the recording cannot be read: {scrub(' '.join(str(e).split()))}"
+            elif not written:  # nothing reached the disk: say why, from the device's side
+                error = error or no_samples(run.device, counters, st, run_dir)
+            else:
+                error = error or f"the recording cannot be read: {scrub(' '.join(str(e).split()))}"
             run.state = "failed" if error else "done"
             run.error = error
             if stopping and not error:

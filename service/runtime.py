@@ -24,7 +24,12 @@ class Runtime:
             self.scheduler = Scheduler()
 
     def start(self) -> None:
-        self.recordings.mark_interrupted()
+        interrupted = self.recordings.mark_interrupted()
+        if interrupted:
+            import threading
+
+            threading.Thread(target=self.recordings.read_back_interrupted, args=(interrupted,),
+                             name="interrupted-runs", daemon=True).start()
         self.queue.start()
         if self.scheduler is not None:
             self.scheduler.start()
