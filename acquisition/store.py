@@ -259,7 +259,11 @@ class RunStore:
         man["state"] = "starting"
         man["stop_reason"] = None
         man["error"] = None
-        man.setdefault("counters", {})["samples_written"] = rows
+        counters = man.setdefault("counters", {})
+        behind = rows - int(counters.get("samples_written") or 0)
+        if behind > 0:  # the previous daemon died after its last manifest; each of those rows was
+            counters["frames_ok"] = int(counters.get("frames_ok") or 0) + behind  # a good frame
+        counters["samples_written"] = rows
         man["software"] = self.software or man.get("software", {})
         return man
 

@@ -91,6 +91,28 @@ def test_crash_leftovers_are_tolerated_and_tidied(tmp_path):
     assert man["segments"][0]["ended"] == "unclean" and man["segments"][1]["ended"] == "clean"
 
 
+
+def test_rows_written_after_the_last_manifest_of_a_crashed_run_count_as_good_frames(tmp_path):
+    """The manifest is rewritten every second, the samples flushed every 0.3 s: a kill -9 leaves
+    rows on disk the manifest's counters have not seen. Continuing counted them as written but
+    not as received (frames_ok < samples_written)."""
+    run = tmp_path / "run"
+    s = RunStore(run, DEVICE)
+    s.open()
+    fill(s, 3)
+    s.write_manifest(counters={**s.manifest["counters"], "frames_ok": 150, "bytes": 15000})
+    fill(s, 2, t0=1.5)  # flushed, then the process dies before the next manifest
+    os.close(s._lock_fd)
+    s._lock_fd = None
+    s2 = RunStore(run, DEVICE)
+    man = s2.open()
+    assert man["counters"]["samples_written"] == 250
+    assert man["counters"]["frames_ok"] == 250
+    s2.close()
+    # a run closed cleanly is not touched
+    man = RunStore(run, DEVICE).open()
+    assert man["counters"]["frames_ok"] == 250 and man["counters"]["samples_written"] == 250
+
 def test_continue_never_overwrites(tmp_path):
     run = tmp_path / "run"
     s = RunStore(run, DEVICE)
