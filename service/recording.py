@@ -253,6 +253,8 @@ class Recordings:
             error = getattr(rec, "error", None)
         except Exception as e:
             error = " ".join(str(e).split()) or type(e).__name__
+        if error:  # the recorder names its run directory by its path on the server
+            error = scrub(" ".join(str(error).split()))
         try:
             st = dict(rec.status())
         except Exception:

@@ -86,7 +86,9 @@ def fire(schedule_id: int) -> None:
         runtime.recordings.start(device_id, duration, analyse=analyse, options=options or {}, schedule_run_id=sr_id)
         log.info("schedule %s fired: recording %s s from device %s", schedule_id, duration, device_id)
     except Exception as e:
-        msg = " ".join(str(e).split()) or type(e).__name__
+        from service.jobs import scrub
+
+        msg = scrub(" ".join(str(e).split())) or type(e).__name__  # the history names no server path
         log.warning("schedule %s fired but could not record: %s", schedule_id, msg)
         with db.session_scope() as s:
             sr = s.get(ScheduleRun, sr_id)

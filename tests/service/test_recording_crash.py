@@ -61,3 +61,32 @@ def test_run_interrupted_by_a_crash_keeps_its_metadata(tmp_path):
         if second is not None:
             second.stop()
         handle.stop()
+
+
+def test_recording_errors_name_no_server_path(tmp_path):
+    """When the data directory cannot take a recording, the 507 of POST /runs and the error in a
+    schedule's history said where on the server it is ('cannot record: [Errno 17] File exists:
+    '/srv/.../data/runs''): the recorder's messages were passed on unscrubbed."""
+    if not has_acquisition():
+        pytest.skip("acquisition is not installed")
+    data = tmp_path / "data"
+    srv = Server(data).start()
+    try:
+        with srv.client() as c:
+            dev = c.post("/api/v1/devices", json={"name": "full-disk", "port": "/dev/null", "protocol": "csv"},
+                         headers=srv.auth).json()
+            (data / "runs").rmdir()  # empty still: the data directory cannot hold run directories now
+            (data / "runs").write_text("not a directory")
+            root = str(data.resolve())
+            r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 5}, headers=srv.auth)
+            assert r.status_code == 507, r.text
+            assert "cannot record" in r.json()["detail"] and root not in r.text, r.text
+            sch = c.post("/api/v1/schedules", json={"name": "nightly", "device_id": dev["id"], "at": "22:00",
+                                                    "duration_s": 5}, headers=srv.auth).json()
+            assert c.post(f"/api/v1/schedules/{sch['id']}/run", headers=srv.auth).status_code == 202
+            hist = wait_for(lambda: [h for h in c.get(f"/api/v1/schedules/{sch['id']}/history").json()
+                                     if h["state"] == "failed"], 30, 0.2, "the schedule's failed firing")
+            assert hist[0]["error"] and root not in hist[0]["error"], hist
+            assert "runs" in hist[0]["error"], hist  # still says what could not be written
+    finally:
+        srv.stop()

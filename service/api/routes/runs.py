@@ -16,6 +16,7 @@ from service.api.routes._util import check_read_options, get_or_404, runtime_or_
 from service.config import settings
 from analysis.errors import ImunoiseError
 from service.engine import NotAvailable, describe, io_formats
+from service.jobs import scrub
 from service.models import Device, Run
 from service.recording import Busy
 from service.schemas import ID_MAX, Error, RunOut, RunStart
@@ -149,10 +150,10 @@ def start_run(body: RunStart, session: SessionDep):
         raise HTTPException(422, str(e)) from None
     except Busy as e:
         raise HTTPException(409, str(e)) from None
-    except (ImunoiseError, OSError) as e:  # the data directory: full, read-only
-        raise HTTPException(507, f"cannot record: {' '.join(str(e).split())}") from None
+    except (ImunoiseError, OSError) as e:  # the data directory: full, read-only (named relative to it)
+        raise HTTPException(507, f"cannot record: {scrub(' '.join(str(e).split()))}") from None
     except (ValueError, TypeError) as e:  # a device setting the recorder refuses
-        raise HTTPException(422, f"cannot record from device {body.device_id}: {' '.join(str(e).split())}") from None
+        raise HTTPException(422, f"cannot record from device {body.device_id}: {scrub(' '.join(str(e).split()))}") from None
     return session.get(Run, run_id)
 
 
