@@ -48,6 +48,16 @@ UNITS = {
 }
 
 
+def _number(v):
+    """``v`` as a float, or the original value (for the caller's message) when it is not one."""
+    if isinstance(v, bool):
+        return v
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return v
+
+
 @dataclass
 class DeviceConfig:
     """One serial IMU.
@@ -98,6 +108,11 @@ class DeviceConfig:
     def __post_init__(self) -> None:
         if not self.port or not isinstance(self.port, str):
             raise ValueError("device: port must be a path such as /dev/ttyUSB0")
+        for k in ("name", "model", "serial"):  # labels: a TOML number (serial = 1234) is its text
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (str, int, float)):
+                raise ValueError(f"device {self.port}: {k} must be a string, not {v!r}")
+            setattr(self, k, str(v))
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"device {self.label}: unknown protocol {self.protocol!r}; "
                              f"choose one of {', '.join(PROTOCOLS)}")
@@ -108,19 +123,25 @@ class DeviceConfig:
         if self.baud <= 0:
             raise ValueError(f"device {self.label}: baud must be positive")
         if self.rate_hz is not None:
-            self.rate_hz = float(self.rate_hz)
-            if not (self.rate_hz > 0 and math.isfinite(self.rate_hz)):
-                raise ValueError(f"device {self.label}: rate_hz must be a positive number")
+            self.rate_hz = _number(self.rate_hz)
+            if not (isinstance(self.rate_hz, float) and self.rate_hz > 0 and math.isfinite(self.rate_hz)):
+                raise ValueError(f"device {self.label}: rate_hz must be a positive number, not {self.rate_hz!r}")
         for k in ("gap_threshold_s", "stall_reopen_s", "backoff_max_s"):
-            v = float(getattr(self, k))
-            if not (v >= 0 and math.isfinite(v)):
-                raise ValueError(f"device {self.label}: {k} must be a non-negative number")
+            v = _number(getattr(self, k))
+            if not (isinstance(v, float) and v >= 0 and math.isfinite(v)):
+                raise ValueError(f"device {self.label}: {k} must be a non-negative number, not {v!r}")
             setattr(self, k, v)
-        self.axes = dict(self.axes or {})
-        self.units = dict(self.units or {})
-        self.options = dict(self.options or {})
+        for k, example in (("axes", '{ gx = "-gy", gy = "gx" }'), ("units", '{ gyro = "deg/s", accel = "g" }'),
+                           ("options", '{ fields = "time,gx,gy,gz,ax,ay,az" }')):
+            v = getattr(self, k) or {}
+            if not isinstance(v, dict):
+                raise ValueError(f"device {self.label}: {k} must be a table such as {example}, not {v!r}")
+            setattr(self, k, dict(v))
         self._matrix = self._build_matrix()
-        make_parser(self.protocol, **self.options)  # validates the options
+        try:
+            make_parser(self.protocol, **self.options)  # validates the options
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"device {self.label}: options: {e}") from None
 
     @property
     def label(self) -> str:
@@ -132,7 +153,7 @@ class DeviceConfig:
         for sensor, unit in self.units.items():
             if sensor not in UNITS:
                 raise ValueError(f"device {self.label}: units keys are gyro and accel, not {sensor!r}")
-            if unit not in UNITS[sensor]:
+            if not isinstance(unit, str) or unit not in UNITS[sensor]:
                 raise ValueError(f"device {self.label}: {sensor} unit must be one of "
                                  f"{', '.join(UNITS[sensor])}, not {unit!r}")
             sl = slice(0, 3) if sensor == "gyro" else slice(3, 6)
@@ -191,6 +212,21 @@ class RunSpec:
         return {"device": self.device.to_dict(), "run_dir": str(self.run_dir), "duration_s": self.duration_s}
 
 
+def _path(p: Path, key: str, v) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise ValueError(f"{p}: {key} must be a path (a string), not {v!r}")
+    return v
+
+
+def _duration(p: Path, key: str, v) -> float | None:
+    if v is None:
+        return None
+    f = _number(v)
+    if not (isinstance(f, float) and f > 0 and not math.isnan(f)):
+        raise ValueError(f"{p}: {key} must be a positive number of seconds, not {v!r}")
+    return f
+
+
 def load_config(path) -> list[RunSpec]:
     """Parse a ``devices.toml`` (see the module docstring) into run specifications."""
     import tomllib
@@ -211,27 +247,30 @@ def load_config(path) -> list[RunSpec]:
     extra = [k for k in doc if k not in allowed]
     if extra:
         raise ValueError(f"{p}: unknown top-level key(s) {', '.join(extra)}")
-    defaults = dict(doc.get("defaults", {}))
-    root = base / doc.get("run_root", "runs")
-    duration = doc.get("duration_s")
+    defaults = doc.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise ValueError(f"{p}: defaults must be a table ([defaults]), not {defaults!r}")
+    root = base / _path(p, "run_root", doc.get("run_root", "runs"))
+    duration = _duration(p, "duration_s", doc.get("duration_s"))
     specs, dirs = [], set()
     for i, entry in enumerate(devices):
         if not isinstance(entry, dict):
             raise ValueError(f"{p}: device #{i + 1} is not a table")
         d = {**defaults, **entry}
         run_dir = d.pop("run_dir", None)
-        dur = d.pop("duration_s", duration)
+        run_dir = None if run_dir is None else _path(p, f"device #{i + 1}: run_dir", run_dir)
+        dur = _duration(p, f"device #{i + 1}: duration_s", d.pop("duration_s", duration))
         d.setdefault("name", f"device{i}")
         try:
             dev = DeviceConfig.from_dict(d)
-        except TypeError as e:
-            raise ValueError(f"{p}: device #{i + 1}: {e}") from None
+        except (TypeError, ValueError) as e:  # DeviceConfig's own messages name the device
+            raise ValueError(f"{p}: {e}" if str(e).startswith("device ") else f"{p}: device #{i + 1}: {e}") from None
         rd = (base / run_dir) if run_dir else (root / dev.name)
         rd = rd.resolve()
         if rd in dirs:
             raise ValueError(f"{p}: two devices record into {rd}")
         dirs.add(rd)
-        specs.append(RunSpec(dev, rd, None if dur is None else float(dur)))
+        specs.append(RunSpec(dev, rd, dur))
     ports = [s.device.port for s in specs]
     if len(set(ports)) != len(ports):
         raise ValueError(f"{p}: a port is listed twice")

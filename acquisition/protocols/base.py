@@ -96,7 +96,10 @@ class Parser:
     def __init__(self, *, max_frame: int | None = None, **options) -> None:
         if options:
             raise ValueError(f"{self.name}: unknown option(s) {', '.join(sorted(options))}")
-        self.max_frame = int(max_frame or self.MAX_FRAME)
+        try:
+            self.max_frame = int(max_frame or self.MAX_FRAME)
+        except (TypeError, ValueError):
+            raise ValueError(f"{self.name}: max_frame must be a whole number of bytes, not {max_frame!r}") from None
         if self.max_frame < 16:
             raise ValueError(f"{self.name}: max_frame must be >= 16 bytes")
         self.counters = Counters()

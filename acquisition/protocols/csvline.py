@@ -56,6 +56,10 @@ class CsvParser(Parser):
     def __init__(self, *, fields="time,gx,gy,gz,ax,ay,az,temp", delimiter: str = ",", time_unit: str = "s",
                  counter_bits: int = 32, **kw) -> None:
         super().__init__(**kw)
+        if not (isinstance(fields, str) or (isinstance(fields, (list, tuple)) and all(isinstance(f, str) for f in fields))):
+            raise ValueError(f"csv: fields must be column names such as \"time,gx,gy,gz,ax,ay,az,temp\", not {fields!r}")
+        if not isinstance(delimiter, str):
+            raise ValueError(f"csv: delimiter must be a string such as \",\" or \"whitespace\", not {delimiter!r}")
         names = [f.strip().lower() for f in (fields.split(",") if isinstance(fields, str) else fields)]
         names = ["time" if n == "t" else ("_" if n in ("", "skip") else n) for n in names]
         bad = [n for n in names if n not in _KNOWN]
@@ -68,7 +72,7 @@ class CsvParser(Parser):
         dup = {n for n in names if n != "_" and names.count(n) > 1}
         if dup:
             raise ValueError(f"csv: field(s) named twice: {', '.join(sorted(dup))}")
-        if time_unit not in _TIME_SCALE:
+        if not isinstance(time_unit, str) or time_unit not in _TIME_SCALE:
             raise ValueError(f"csv: time_unit must be one of {', '.join(_TIME_SCALE)}")
         self.fields = names
         self._idx = {n: i for i, n in enumerate(names) if n != "_"}
@@ -77,7 +81,9 @@ class CsvParser(Parser):
         if self._sep == b"":
             raise ValueError("csv: empty delimiter")
         self._tscale = _TIME_SCALE[time_unit]
-        self.counter_bits = int(counter_bits)
+        if isinstance(counter_bits, bool) or not isinstance(counter_bits, int) or not 1 <= counter_bits <= 63:
+            raise ValueError(f"csv: counter_bits must be a whole number from 1 to 63, not {counter_bits!r}")
+        self.counter_bits = counter_bits
 
     def _parse(self, out: list[Sample]) -> None:
         buf = self._buf

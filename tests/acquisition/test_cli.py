@@ -210,6 +210,44 @@ def test_user_errors_are_one_line(tmp_path, capsys, monkeypatch):
         busy.stop()
 
 
+
+DEV = '[[device]]\nport = "/dev/ttyUSB0"\nprotocol = "csv"\n'
+BAD_CONFIGS = {  # a value of the wrong type in devices.toml: an "internal error", or a message naming nothing
+    'run_root = 5\n' + DEV: "run_root must be a path",
+    'defaults = 5\n' + DEV: "defaults must be a table",
+    'duration_s = "x"\n' + DEV: "duration_s must be a positive number of seconds, not 'x'",
+    'duration_s = -1\n' + DEV: "duration_s must be a positive number of seconds, not -1",
+    DEV + 'name = ["a"]\n': "name must be a string",
+    DEV + 'run_dir = 7\n': "device #1: run_dir must be a path",
+    DEV + 'axes = "gx"\n': "axes must be a table",
+    DEV + 'units = 5\n': "units must be a table",
+    DEV + 'units = { gyro = [1] }\n': "gyro unit must be one of",
+    DEV + 'options = { fields = 5 }\n': "csv: fields must be column names",
+    DEV + 'options = { max_frame = "x" }\n': "max_frame must be a whole number of bytes, not 'x'",
+    DEV + 'options = { counter_bits = "x" }\n': "counter_bits must be a whole number",
+    DEV + 'rate_hz = "fast"\n': "rate_hz must be a positive number, not 'fast'",
+    DEV + 'gap_threshold_s = "x"\n': "gap_threshold_s must be a non-negative number, not 'x'",
+}
+
+
+@pytest.mark.parametrize("text", list(BAD_CONFIGS))
+def test_a_config_value_of_the_wrong_type_is_one_clear_line(tmp_path, capsys, monkeypatch, text):
+    monkeypatch.delenv("IMUNOISE_DEBUG", raising=False)
+    bad = tmp_path / "devices.toml"
+    bad.write_text(text)
+    rc, err = cli(capsys, "acquire", "--config", bad, "--status-every", 0)
+    assert rc == 2 and err.startswith("imunoise: error: ") and err.strip().count("\n") == 0, err
+    assert f"{bad}: " in err and BAD_CONFIGS[text] in err, err
+
+
+def test_a_serial_number_given_as_a_toml_number_is_its_text(tmp_path):
+    from acquisition import load_config
+
+    cfg = tmp_path / "devices.toml"
+    cfg.write_text(DEV + 'serial = 1234\nname = "a"\n')
+    (spec,) = load_config(cfg)
+    assert spec.device.serial == "1234"
+
 def test_a_port_that_never_appears_keeps_the_run_open(tmp_path, capsys):
     run = tmp_path / "run"
     rc, err = cli(capsys, "acquire", "--port", tmp_path / "nothing", "--protocol", "xsens", "--run-dir", run,
