@@ -660,3 +660,29 @@ def test_reads_need_a_token_with_auth_all(browser, tmp_path):
             pg.close()
     finally:
         srv.stop()
+
+
+def test_overview_judges_analyses_of_older_runs(page, lab):
+    """An analysis of a run older than the 30 the overview lists (a run analysed again, a backlog
+    analysed in order) showed 'no device' against the baseline and no recording or length: the
+    overview looked its run up in that list only. Now it fetches the runs it lacks."""
+    aid, aid2 = need(lab, "aid"), need(lab, "aid2")
+    with lab.client() as c:
+        run_id = c.get(f"/api/v1/analyses/{aid2}").json()["run_id"]  # the noisier run of the baseline's device
+        for k in range(31):
+            r = c.post("/api/v1/runs/upload", files={"file": (f"filler-{k}.csv", b"t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n")})
+            assert r.status_code == 201, r.text
+        assert run_id not in [x["id"] for x in c.get("/api/v1/runs", params={"limit": 30}).json()]
+    again = store_analysis(lab, run_id, analysis_json(lab, aid2))  # that old run, analysed again
+    open_page(page, lab, "#/")
+    row = page.locator(f"#latest-analyses tbody tr:has(a[data-key=a-{again}])")
+    row.wait_for()
+    page.wait_for_function("""id => { const r = document.querySelector(`#latest-analyses a[data-key=a-${id}]`).closest('tr');
+      return r.cells[5].innerText.trim() !== '…'; }""", arg=again)
+    cells = row.locator("td").all_inner_texts()
+    assert "noisier.csv" in cells[1] and cells[2] == "10 min", cells
+    assert cells[5].startswith("fail") and "gx.N" in cells[5], cells
+    # the baseline itself, of an older run too, is marked as the baseline
+    base = page.locator(f"#latest-analyses tbody tr:has(a[data-key=a-{aid}]) td").nth(5)
+    if base.count():
+        assert base.inner_text().strip() == "baseline"

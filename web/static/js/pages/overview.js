@@ -196,6 +196,8 @@ export async function render(root, params, ctx) {
         api('/runs?limit=30'), api('/analyses?limit=30'), api('/schedules'), api('/baselines')]);
       if (!ctx.alive()) return;
       Object.assign(state, { runs, analyses, schedules, baselines, listsLoaded: true });
+      await loadOlderRuns();
+      if (!ctx.alive()) return;
       await loadComparisons();
       if (!ctx.alive()) return;
       drawWork(); drawAnalyses(); drawRuns();
@@ -210,7 +212,19 @@ export async function render(root, params, ctx) {
     showError(e, `loading ${what}`);
   }
 
-  const runById = () => Object.fromEntries(state.runs.map((r) => [r.id, r]));
+  // runs of listed analyses that are older than the runs list (a run analysed again, a backlog
+  // analysed in order): fetched once each, so their device, baseline verdict and length show
+  const olderRuns = {};
+  async function loadOlderRuns() {
+    const listed = new Set(state.runs.map((r) => r.id));
+    const want = [...new Set(state.analyses.slice(0, LATEST).map((a) => a.run_id))].filter((id) => !listed.has(id) && !(id in olderRuns));
+    await Promise.all(want.map(async (id) => {
+      try { olderRuns[id] = await api(`/runs/${id}`); } catch (e) { if (e.status === 404) olderRuns[id] = null; }
+    }));
+  }
+  const runById = () => Object.assign(
+    Object.fromEntries(Object.entries(olderRuns).filter(([, r]) => r)),
+    Object.fromEntries(state.runs.map((r) => [r.id, r])));
   const devById = () => Object.fromEntries(state.devices.map((d) => [d.id, d]));
 
   async function loadComparisons() {
