@@ -367,18 +367,23 @@ class Context:
                 )
             self.notes.append(f"{sensor} {term}: no value, the analysis does not support it ({why})")
             return p
+        absent = [c for c in SENSOR_CHANNELS[sensor] if c not in chans]
         if p.missing:
             self.notes.append(
                 f"{sensor} {term}: no value for {', '.join(p.missing)} ({'; '.join(p.missing.values())}); "
                 f"combined over {', '.join(p.per_axis)} only"
             )
+        if absent and how != "axis":
+            self.notes.append(f"{sensor}: {', '.join(absent)} not in the analysis; every {sensor} value is combined "
+                              f"over {', '.join(chans)} only")
         vals = [p.per_axis[c] for c in chans if c in p.per_axis]
         k = self.inflate
         if how == "axis":
-            if p.missing:
-                raise ExportError(
-                    f"per-axis {sensor} {term} is not possible: no value for {', '.join(p.missing)}; use combine=max"
-                )
+            if p.missing or absent:
+                why = [f"no value for {', '.join(p.missing)}"] if p.missing else []
+                why += [f"{', '.join(absent)} not in the analysis"] if absent else []
+                raise ExportError(f"per-axis {sensor} {term} (x, y, z) is not possible: {'; '.join(why)}; "
+                                  "use combine=max")
             p.value = [k * v for v in vals]
         elif how == "max":
             p.value = k * max(vals)

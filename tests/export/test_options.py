@@ -89,6 +89,24 @@ def test_one_axis_missing_combines_the_others_and_says_so():
         export(res, "basalt", combine="axis")
 
 
+
+def test_a_channel_left_out_of_the_analysis_is_said_and_refuses_per_axis(tmp_path):
+    # `imunoise analyze --channels gx,gy,ax,ay,az`: per-axis vectors came out with two entries
+    # (basalt's Vec3 [x, y], a 1x2 MATLAB vector) or failed with "not enough values to unpack"
+    res = make_result()
+    del res["channels"]["gz"]
+    for fmt in ("basalt", "matlab", "ros", "json"):
+        if fmt == "json":  # json keeps the axes it has and gives no combined value
+            doc = json.loads(export(res, fmt, combine="axis"))
+            assert doc["sensors"]["gyro"]["N"]["value"] is None and set(doc["sensors"]["gyro"]["N"]["per_axis"]) == {"gx", "gy"}
+            continue
+        with pytest.raises(ExportError, match=r"per-axis gyro N \(x, y, z\) is not possible: gz not in the analysis"):
+            export(res, fmt, combine="axis")
+    text = export(res, "kalibr")  # max over the two it has, and the file says so
+    assert yaml.safe_load(text)["gyroscope_noise_density"] == max(TRUTH["N"][c] for c in ("gx", "gy"))
+    assert "gyro: gz not in the analysis; every gyro value is combined over gx, gy only" in text
+    assert text.count("not in the analysis") == 1  # once, and nothing of the accelerometer
+
 def test_autopilot_omits_missing_bias_term_and_refuses_missing_white():
     res = make_result(null=[(c, "K") for c in A])
     for c in A:
