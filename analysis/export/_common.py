@@ -80,6 +80,8 @@ def fpos(x: float, digits: int = 8) -> str:
     """Positional decimal text (no exponent) with ``digits`` significant digits, for parameter files."""
     import numpy as np
 
+    if not math.isfinite(float(x)):
+        raise ExportError(f"cannot write the non-finite number {float(x)!r}")
     return np.format_float_positional(float(x), precision=digits, unique=False, fractional=False, trim="-")
 
 
@@ -232,8 +234,8 @@ class Context:
     def method(self) -> str:
         m = self._meta("method", "estimator", "fit_method")
         if m is None:  # imunoise.analysis/1 states it per channel, under "fit"
-            ms = {str((c.get("fit") or {}).get("method")) for c in self.channels.values()
-                  if isinstance(c, dict) and (c.get("fit") or {}).get("method")}
+            fits = [c.get("fit") for c in self.channels.values() if isinstance(c, dict)]
+            ms = {str(f["method"]) for f in fits if isinstance(f, dict) and f.get("method")}
             m = "; ".join(sorted(ms)) if ms else None
         base = "IEEE Std 952 model fitted to the overlapping Allan deviation" + (f" ({m})" if m else "")
         sw = self.result.get("software")
@@ -266,6 +268,11 @@ class Context:
         return usual, f"filter rate {fnum(usual)} Hz ({why}; change with the rate option)"
 
     # -- terms ----------------------------------------------------------------------------
+    def term(self, channel: str, term: str):
+        """The analysis entry of one term of one channel (None where there is none)."""
+        terms = self.channels[channel].get("terms")
+        return terms.get(term) if isinstance(terms, dict) else None
+
     def require_sensors(self, *sensors: str) -> None:
         for s in sensors:
             if not self.sensors[s]:
@@ -291,6 +298,8 @@ class Context:
         """Upper bound on N or K from the ADEV curve's upper confidence limits (see module doc)."""
         taus = ch.get("tau") or []
         hi = ch.get("hi") or ch.get("adev") or []
+        if not (isinstance(taus, list) and isinstance(hi, list)):
+            return None
         best = None
         for tau, h in zip(taus, hi):
             try:
@@ -306,7 +315,7 @@ class Context:
     def _axis_value(self, channel: str, term: str):
         """(value, origin, reason) for one channel, following the missing-term policy."""
         ch = self.channels[channel]
-        t = (ch.get("terms") or {}).get(term)
+        t = self.term(channel, term)
         reason = None
         if isinstance(t, dict):
             v = t.get("value")

@@ -38,14 +38,14 @@ def jsonfmt(ctx: Context) -> str:
             src = ctx.channels[c]
             terms = {}
             for term in ("Q", "N", "B", "K", "R"):
-                t = (src.get("terms") or {}).get(term)
+                t = ctx.term(c, term)
                 t = t if isinstance(t, dict) else {"value": t}
                 v, origin, reason = ctx._axis_value(c, term)
                 entry = {
                     "value": _num(t.get("value")),
                     "lo": _num(t.get("lo")),
                     "hi": _num(t.get("hi")),
-                    "unit": t.get("unit") or SI_UNITS[sensor][term],
+                    "unit": t.get("unit") if isinstance(t.get("unit"), str) and t.get("unit") else SI_UNITS[sensor][term],
                     "used": v,
                     "origin": origin,
                 }
@@ -112,4 +112,7 @@ def jsonfmt(ctx: Context) -> str:
         "discrete": discrete,
         "notes": list(dict.fromkeys(ctx.notes)),
     }
-    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    try:
+        return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    except ValueError:  # a value out of float range (an absurd analysis): strict JSON has no inf
+        raise ExportError("cannot write the json export: a value is out of the range of a float") from None

@@ -35,7 +35,7 @@ def ros(ctx: Context) -> str:
             ctx.notes.append(f"{field}_covariance not written: the analysis has no {sensor} channels")
             continue
         p = ctx.pick(sensor, "N", required=True)
-        var = [x * x * fs for x in p.value] if isinstance(p.value, list) else p.value**2 * fs
+        var = [x * x * fs for x in p.value] if isinstance(p.value, list) else p.value * p.value * fs
         std = [x**0.5 for x in var] if isinstance(var, list) else var**0.5
         out.append(f"{field}_covariance: [{', '.join(fnum(x) for x in _diag(var))}]  # {unit}, row major x y z\n")
         out.append(

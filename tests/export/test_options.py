@@ -3,6 +3,7 @@
 import copy
 import json
 import math
+import re
 
 import pytest
 import yaml
@@ -167,6 +168,39 @@ def test_bad_input():
     with pytest.raises(ExportError, match="unknown export option"):
         export(make_result(), "kalibr", inflation=2)
 
+
+
+def _damaged(kind):
+    res = make_result()
+    gx = res["channels"]["gx"]
+    if kind == "terms":
+        gx["terms"] = 5
+    elif kind == "fit":
+        gx["fit"] = 5
+    elif kind == "tau":
+        gx["terms"]["N"] = {"value": None}
+        del gx["slope"]["N"]
+        gx["tau"], gx["hi"] = 5, "x"
+    elif kind == "huge":
+        for c in G:
+            res["channels"][c]["terms"]["N"]["value"] = 1e300
+    elif kind == "unit":
+        gx["terms"]["N"]["unit"] = 5
+    return res
+
+
+@pytest.mark.parametrize("kind", ["terms", "fit", "tau", "huge", "unit"])
+@pytest.mark.parametrize("fmt", ["kalibr", "openvins", "vins", "orbslam3", "basalt", "px4", "ardupilot", "matlab",
+                                 "ros", "json"])
+def test_a_damaged_analysis_exports_or_says_why(kind, fmt):
+    """A hand-edited or damaged analysis JSON: a file or an ExportError, never AttributeError,
+    TypeError or OverflowError ('internal error' on the command line)."""
+    try:
+        text = export(_damaged(kind), fmt, missing="bound", clamp=False)
+    except ExportError as e:
+        assert str(e) and "\n" not in str(e)
+    else:
+        assert not re.search(r"(?<![a-z])(inf|nan)(?![a-z])", text.lower()), text
 
 def test_cli_writes_file(tmp_path, capsys):
     a = tmp_path / "a.json"
