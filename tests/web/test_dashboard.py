@@ -686,3 +686,36 @@ def test_overview_judges_analyses_of_older_runs(page, lab):
     base = page.locator(f"#latest-analyses tbody tr:has(a[data-key=a-{aid}]) td").nth(5)
     if base.count():
         assert base.inner_text().strip() == "baseline"
+
+
+def test_report_links_carry_the_token_with_auth_all(browser, tmp_path, lab):
+    """With IMUNOISE_AUTH=all the 'report' links of the overview and of a schedule's history were
+    plain links: the new tab sent no token and showed the API's 401 JSON instead of the report.
+    They now fetch the report with the token, as the analysis page's button did."""
+    from tests.service.conftest import Server
+
+    srv = Server(tmp_path / "data", AUTH="all").start()
+    try:
+        with httpx.Client(base_url=srv.url, timeout=60, headers=srv.auth) as c:
+            with open(lab.paths["static"], "rb") as f:
+                run = c.post("/api/v1/runs/upload", files={"file": ("static.csv", f)}).json()
+            aid = c.post("/api/v1/analyses", json={"run_id": run["id"]}).json()["id"]
+            assert wait_analysis(c, aid)["state"] == "done"
+        assert httpx.get(f"{srv.url}/api/v1/analyses/{aid}/report", timeout=60).status_code == 401
+        pg = browser.new_page()
+        try:
+            pg.add_init_script(f"localStorage.setItem('imunoise.token', {json.dumps(srv.token)})")
+            pg.goto(srv.url + "/#/")
+            pg.wait_for_selector(f"#latest-analyses a[data-key=rep-{aid}]")
+            with pg.context.expect_page() as popup:
+                pg.click(f"#latest-analyses a[data-key=rep-{aid}]")
+            rep = popup.value
+            rep.wait_for_load_state()
+            html = rep.content()
+            rep.close()
+            assert "missing API token" not in html and "Allan" in html, html[:300]
+            assert pg.locator(".msg[data-kind=error]").count() == 0
+        finally:
+            pg.close()
+    finally:
+        srv.stop()

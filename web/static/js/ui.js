@@ -1,6 +1,6 @@
 // Messages (every API error shows the API's own `detail`), the token dialog and small widgets.
 
-import { ApiError, token } from './api.js';
+import { ApiError, api, token } from './api.js';
 import { h } from './dom.js';
 
 const box = () => document.getElementById('messages');
@@ -100,4 +100,23 @@ export function progressBar(label) {
       text.textContent = msg || '';
     },
   };
+}
+
+/** A link to an analysis's HTML report. Where reads need a token (IMUNOISE_AUTH=all) a plain link
+ *  would open the API's 401 (a new tab sends no Authorization header): the report is fetched with
+ *  the token and opened from memory instead. */
+export function reportLink(aid, text = 'report', attrs = {}) {
+  return h('a', {
+    href: `/api/v1/analyses/${aid}/report`, target: '_blank', rel: 'noopener', ...attrs,
+    onclick: (e) => {
+      if (document.body.dataset.auth !== 'all') return; // reads are public: the link works as it is
+      e.preventDefault();
+      act(null, `open the HTML report of analysis ${aid}`, async () => {
+        const r = await api(`/analyses/${aid}/report`, { raw: true });
+        const url = URL.createObjectURL(await r.blob());
+        window.open(url, '_blank', 'noopener');
+        setTimeout(() => URL.revokeObjectURL(url), 60000);
+      });
+    },
+  }, text);
 }

@@ -7,7 +7,7 @@ import { CHANNELS, SENSOR_TERM_NAMES, TERMS, TERM_DASH, TERM_NAMES } from '../co
 import { UNITS, describeMinimum, drawSensor } from '../adev.js';
 import { badge, field, h, replace, s, table } from '../dom.js';
 import { bytes, count, duration, interval, num, percent, rate, when } from '../fmt.js';
-import { act, notify, progressBar, showError } from '../ui.js';
+import { act, notify, progressBar, reportLink, showError } from '../ui.js';
 
 const UNIT_KEY = 'imunoise.units';
 const DASH_CSS = { dot: '1 3', dash: '6 4', longdash: '10 4', dashdot: '6 3 1 3', longdashdot: '10 3 1 3' };
@@ -123,19 +123,7 @@ function exportSection(a, formats) {
       notify(`Downloaded ${got.name} (${bytes(got.size)}).`, 'ok', { timeout: 5000 });
     }),
   }, f.name));
-  const auth = document.body.dataset.auth;
-  const report = h('a', {
-    class: 'button', href: `/api/v1/analyses/${a.id}/report`, target: '_blank', rel: 'noopener', id: 'report-link',
-    onclick: (e) => {
-      if (auth !== 'all') return; // reads are public: the link works as it is
-      e.preventDefault();
-      act(null, 'open the HTML report', async () => {
-        const r = await api(`/analyses/${a.id}/report`, { raw: true });
-        const url = URL.createObjectURL(await r.blob());
-        window.open(url, '_blank', 'noopener');
-      });
-    },
-  }, 'HTML report');
+  const report = reportLink(a.id, 'HTML report', { class: 'button', id: 'report-link' });
   const json = h('button', {
     type: 'button', class: 'secondary', onclick: (e) => act(e.currentTarget, 'download the analysis JSON', async () => {
       const blob = new Blob([JSON.stringify(a.result, null, 1)], { type: 'application/json' });

@@ -6,7 +6,7 @@ import { api } from '../api.js';
 import { AXIS } from '../colors.js';
 import { badge, field, h, replace, s, table } from '../dom.js';
 import { count, duration, num, percent, qty, rate, relative, when } from '../fmt.js';
-import { act, notify, progressBar, showError } from '../ui.js';
+import { act, notify, progressBar, reportLink, showError } from '../ui.js';
 
 const PROTOCOLS = ['csv', 'vectornav', 'xsens', 'mip', 'mavlink'];
 const RAD_TO_DEG_H = (180 / Math.PI) * 3600;
@@ -330,7 +330,7 @@ export async function render(root, params, ctx) {
         when(a.finished_at || a.created_at),
         st,
         baselineCell(a),
-        a.state === 'done' ? h('a', { href: `/api/v1/analyses/${a.id}/report`, target: '_blank', rel: 'noopener', dataset: { key: `rep-${a.id}` } }, 'report') : '',
+        a.state === 'done' ? reportLink(a.id, 'report', { dataset: { key: `rep-${a.id}` } }) : '',
       ];
     });
     keepFocus(anBody, () => replace(anBody, rows.length

@@ -4,7 +4,7 @@
 import { api } from '../api.js';
 import { badge, field, h, replace, table } from '../dom.js';
 import { duration, num, relative, when } from '../fmt.js';
-import { act, notify, showError } from '../ui.js';
+import { act, notify, reportLink, showError } from '../ui.js';
 
 const DOW = { '*': 'every day', '1-5': 'on weekdays', '0,6': 'on weekends', '6,0': 'on weekends' };
 
@@ -186,7 +186,7 @@ export async function render(root, params, ctx) {
       when(x.fired_at), badge(x.state, x.state), x.finished_at ? when(x.finished_at) : '—',
       x.run_id ? `run ${x.run_id}` : '—',
       x.analysis_id ? h('span', {}, h('a', { href: `#/analyses/${x.analysis_id}` }, `analysis ${x.analysis_id}`), ' · ',
-        h('a', { href: `/api/v1/analyses/${x.analysis_id}/report`, target: '_blank', rel: 'noopener' }, 'report')) : '—',
+        reportLink(x.analysis_id)) : '—',
       x.error ? h('span', { class: 'small inline-error' }, x.error) : '']);
     replace(histBox, h('h2', { id: 'h-hist', tabindex: -1 }, `History of “${sch.name}”`),
       rows.length ? table(['fired', 'state', 'finished', 'run', 'results', 'error'], rows) : h('p', { class: 'muted' }, 'It has not fired yet.'));
