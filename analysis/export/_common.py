@@ -430,10 +430,13 @@ class Context:
                 pass
         if self.recording_rate:
             span.append(f"at {self.recording_rate:.6g} Hz")
+        run = r.get("run") if isinstance(r.get("run"), dict) else {}
+        started, stopped = (run.get(k) if isinstance(run.get(k), str) else None for k in ("started", "stopped"))
+        when = f"; recorded {started}" + (f" to {stopped}" if stopped else "") if started else ""
         out = [
             title,
             f"device: {self.device}; run: {self.run}",
-            f"recording: {self.source}" + (f" ({', '.join(span)})" if span else ""),
+            f"recording: {self.source}" + (f" ({', '.join(span)})" if span else "") + when,
             f"analysed: {self.analysed}; exported: {now} by imunoise",
             f"estimation: {self.method}",
             f"axes: {self.combine_text()}",

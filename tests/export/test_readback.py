@@ -229,3 +229,13 @@ def test_header_device_of_a_run_directory(device, want):
     assert "baud" not in text and "protocol=" not in text
     j = json.loads(export(res, "json"))
     assert j["device"] == want.removeprefix("device: ").removesuffix(";")
+
+
+def test_header_says_when_a_run_was_recorded():
+    """The run's own dates (the analysis of a run directory carries them), not only when it was analysed."""
+    res = _run_result(name="imu-a")
+    res["run"].update(started="2026-03-01T22:00:00.000Z", stopped="2026-03-02T06:00:00.000Z")
+    for fmt in ("kalibr", "px4", "matlab"):
+        assert "; recorded 2026-03-01T22:00:00.000Z to 2026-03-02T06:00:00.000Z" in export(res, fmt)[:2000], fmt
+    assert any("recorded 2026-03-01T22:00:00.000Z" in x for x in json.loads(export(res, "basalt"))["_comment"])
+    assert "; recorded " not in export(_run_result(name="imu-a"), "kalibr")  # no dates: none said
