@@ -379,6 +379,7 @@ class Timebase:
         n = len(vals)
         nudge = 0.0
         steps = self._counter_steps(vals)
+        counted = extra  # checksum placeholders: counted in samples_missing here, not as gaps
         if steps is None:
             steps = np.ones(n, dtype=np.int64)
             if extra is not None:  # checksum failures: one sample missing each
@@ -394,6 +395,10 @@ class Timebase:
             if t[0] <= self.last_t:
                 t += self.last_t + 0.25 / r - t[0]
             self._reconnect_gap(float(t[0]))
+            # samples missing inside this first batch (a counter that skips): after the gap above
+            gaps = steps - 1 if counted is None else steps - 1 - counted
+            for i in np.flatnonzero(gaps[1:] > 0) + 1:
+                self._record_gap(t[i - 1], t[i], int(gaps[i]), "counter" if self.cmod is not None else "host_time")
             self._conn_k = int(off[-1])
             self._start_window(h)
         else:

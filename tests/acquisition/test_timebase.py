@@ -241,3 +241,25 @@ def test_a_stalled_sender_that_catches_up_is_not_a_gap():
             assert np.max(np.diff(t)) < 0.02
         else:
             assert tb.samples_missing == pytest.approx(120, abs=2)
+
+
+
+def test_a_counter_gap_inside_the_first_batch_is_counted():
+    """Host clock with a packet counter (csv): the first read of a connection is timestamped on its
+    own; a counter skip inside it was spaced in t but never counted or recorded as a gap."""
+    tb = Timebase(nominal_rate_hz=100.0, counter_bits=16)
+    k = np.array([0, 1, 2, 5, 6, 7])  # 3 and 4 never arrived
+    v = np.full((len(k), 9), np.nan)
+    v[:, 8] = k
+    vals, t, _ = tb.process(v, 1.0)
+    vals, t, _ = tb.release()
+    assert np.allclose(np.diff(t) * 100, [1, 1, 3, 1, 1])
+    assert tb.samples_missing == 2
+    assert [(g["samples_missing"], g["reason"]) for g in tb.pop_gaps()] == [(2, "counter")]
+    # without a counter, checksum placeholders in the first batch are counted once, as before
+    tb = Timebase(nominal_rate_hz=100.0)
+    v = np.full((4, 9), np.nan)
+    v[:, 8] = [-1, -2, -1, -1]
+    tb.process(v, 1.0)
+    tb.release()
+    assert tb.samples_missing == 1 and tb.pop_gaps() == []
