@@ -27,7 +27,7 @@ import numpy as np
 from analysis.calibration import calfile
 from analysis.calibration._common import G0, CalibrationError, sensor_block
 from analysis.calibration.accel import AccelFit, distinct_directions, fit_known_poses, fit_unknown_poses
-from analysis.calibration.gyro import Motion, fit_bias, fit_motion, rotation_angle
+from analysis.calibration.gyro import Motion, bias_error_cov, fit_bias, fit_motion, rotation_angle
 from analysis.calibration.poses import match_poses
 from analysis.calibration.static import check_saturation, detect_static, find_clipping, pool_sem
 from analysis.calibration.temperature import fit_thermal, temperature_offset
@@ -264,10 +264,14 @@ def fit(
             )
         if rotations and rotations.get("rates") is None and det.constant_rate:
             notes.append(f"{len(det.constant_rate)} constant-rate segment(s) found but no known rates given: not used")
+        rate_bias_cov = None
+        if rates_used:  # the bias at each segment: the rests' fit and the drift since (gyro.bias_error_cov)
+            t_seg = np.array([0.5 * (iv.t0 + iv.t1) for iv in det.constant_rate]) - float(recording.t[0])
+            rate_bias_cov = bias_error_cov(gb, np.concatenate([r[3] for r in rates_used]), t_seg)
         try:
             mf = fit_motion(motions if use_gravity_rotations else [m for m in motions if m.angle is not None],
                             rates_used, form=gyro_misalignment, use_gravity=use_gravity_rotations,
-                            rate_cov=gb.lsq.cov)
+                            rate_cov=gb.lsq.cov, rate_bias_cov=rate_bias_cov)
         except CalibrationError as e:
             if not saturated:
                 raise
@@ -319,12 +323,6 @@ def _bias_jac(gb, f) -> np.ndarray:
     return J
 
 
-def _bias_var(gb, f) -> np.ndarray:
-    """Per-axis variance of the fitted ``b_g + G_g f`` (from the rest fit's covariance)."""
-    J = _bias_jac(gb, f)
-    return np.diag(J @ gb.lsq.cov @ J.T)
-
-
 def _gap(iv0, iv1):
     # from the last sample of one rest to the first of the next (both included)
     return iv0.stop - 1, iv1.start + 1
@@ -357,14 +355,18 @@ def _motions(work: Recording, det, statics, acc: AccelFit, gb, rotations) -> lis
             bvar = float(np.mean((gb.local_sem[k] ** 2 + gb.local_sem[k + 1] ** 2) / 2))
         else:
             bias = gb.bias
-            bvar = float(np.mean(_bias_var(gb, f_cal.mean(axis=0))))
+            # the fitted bias's error as the bias during the motion: with the drift since the start
+            t_mid = 0.5 * (tt[0] + tt[-1]) - float(t[0])
+            bvar = float(np.mean(np.diag(bias_error_cov(gb, _bias_jac(gb, f_cal.mean(axis=0)), [t_mid]))))
         y = raw_g[a:b] - bias - f_cal @ gb.g_sensitivity.T
         dt = float(np.median(np.diff(tt)))
         T = float(tt[-1] - tt[0])
         u0 = acc.corrected[k] / g[k]
         u1 = acc.corrected[k + 1] / g[k + 1]
         var_dir = float((np.sum(statics[k].accel_sem ** 2) / g[k] ** 2 + np.sum(statics[k + 1].accel_sem ** 2) / g[k + 1] ** 2) / 3)
-        var_angle = gsig2 * dt * T + bvar * T * T
+        # white noise integrated over T; the bias error, constant over the motion; and the random walk
+        # of the bias within the motion about its value at the middle (2 q (T/2)^3 / 3, its integral)
+        var_angle = gsig2 * dt * T + bvar * T * T + gb.drift_q * T**3 / 12.0
         out.append(Motion(y=y, t=tt, u0=u0, u1=u1, var_dir=var_dir, var_angle=var_angle, index=k,
                           angle=angles.get(k)))
     return out

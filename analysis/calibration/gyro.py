@@ -56,6 +56,12 @@ class BiasFit:
     drifting: bool = False
     drift_p: float = 1.0
     excess_sigma: float = 0.0  # rest-to-rest bias scatter beyond the white noise, rad/s
+    # the drift model of the rests (fit with ``times``): random-walk intensity q, (rad/s)^2/s, the rests'
+    # mid times (s since the start) and the linear map H from the rests' errors (n, 3).ravel() to the
+    # parameters' errors (the weighted least squares used): what bias_error_cov needs
+    drift_q: float = 0.0
+    times: np.ndarray | None = None
+    estimator: np.ndarray | None = None
 
 
 def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensitivity: bool = True,
@@ -116,6 +122,7 @@ def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensit
             break
         tau2 += t2
         r = solve_with(np.sqrt(sem**2 + tau2))
+    q, t, H = 0.0, None, None
     if times is not None:
         # the estimate above, its covariance under white noise + a random walk of the bias
         # (one intensity for the three axes, by REML; analysis.calibration.drift)
@@ -125,6 +132,10 @@ def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensit
         C = drift_cov(t)
         q = reml(e, sem.ravel() ** 2, J0r, C)
         r = with_drift(r, e, J0r, (sem**2 + tau2).ravel(), C, q, var_white=sem.ravel() ** 2)
+        # x_hat - x = H eps for rest errors eps (white noise and drift): the weighted least squares
+        # of w on -J0 with the weights 1 / (sem^2 + tau^2) used above
+        Wt = 1.0 / (sem**2 + tau2).ravel()
+        H = np.linalg.pinv(J0r.T @ (J0r * Wt[:, None])) @ (-J0r.T * Wt[None, :])
     b = r.x[:3]
     G = r.x[3:].reshape(3, 3) if g_sensitivity else np.zeros((3, 3))
     sG = r.sigma[3:].reshape(3, 3) if g_sensitivity else np.zeros((3, 3))
@@ -142,7 +153,45 @@ def fit_bias(means: np.ndarray, sems: np.ndarray, f_cal: np.ndarray, *, g_sensit
         drifting=pval < 0.01,
         drift_p=pval,
         excess_sigma=float(np.sqrt(tau2)),
+        drift_q=float(q),
+        times=t,
+        estimator=H,
     )
+
+
+def bias_error_cov(gb: BiasFit, J: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Covariance of the error of the fitted ``b_g + G_g f_k`` as the bias at times ``t_k``.
+
+    The rests' fit gives the bias at the start; a bias that wanders (random walk of intensity
+    ``q``, :mod:`analysis.calibration.drift`) is elsewhere by ``d(t_k)`` when the gyro turns, and
+    that drift is correlated with the rests' own drift, which made the fitted values. With ``M = J H``
+    (``H`` the rests' estimator) and ``C`` the drift covariance per unit ``q`` over the rests' and
+    these times::
+
+        J cov J^T + q (C_kk - M C_rk - C_kr M^T)
+
+    which is ``Cov(M eps_rest - d(t_k))`` (``J cov J^T`` already holds ``M Cov(eps_rest) M^T``).
+    Without a drift model (``q = 0``, or a fit without times): ``J cov J^T``.
+
+    Parameters
+    ----------
+    gb : BiasFit
+    J : ndarray, shape (3K, p)
+        Derivatives of ``b_g + G_g f_k`` (rows k-major) with respect to the rests' parameters.
+    times : ndarray, shape (K,)
+        Mid times of the K segments, s since the recording started (as the rests' times).
+    """
+    J = np.asarray(J, float)
+    out = J @ gb.lsq.cov @ J.T
+    if not gb.drift_q > 0 or gb.estimator is None or gb.times is None:
+        return out
+    tr = np.asarray(gb.times, float)
+    tk = np.asarray(times, float)
+    C = drift_cov(np.concatenate((tr, tk)))
+    n3 = 3 * len(tr)
+    M = J @ gb.estimator
+    C_rk = C[:n3, n3:]
+    return out + gb.drift_q * (C[n3:, n3:] - M @ C_rk - C_rk.T @ M.T)
 
 
 @dataclass
@@ -193,6 +242,7 @@ def fit_motion(
     form: str = "full",
     use_gravity: bool = True,
     rate_cov: np.ndarray | None = None,
+    rate_bias_cov: np.ndarray | None = None,
 ) -> MotionFit:
     """``S_g`` and ``M_g`` from rotations between rests, known angles and known constant rates.
 
@@ -209,6 +259,10 @@ def fit_motion(
         generalised least-squares problem: the error of ``b_g, G_g`` is common to all segments
         (it largely cancels between opposite rates) and is whitened as such, not as independent
         noise.
+    rate_bias_cov : ndarray (3K, 3K), optional
+        The covariance of the error of ``b_g + G_g mean(f)`` at each segment in full
+        (:func:`bias_error_cov`: with the bias's drift between the rests and the segments),
+        used instead of ``J rate_cov J^T``.
     form : {"full", "skew", "none"}
         Misalignment form of ``M_g``.
     use_gravity : bool
@@ -257,7 +311,9 @@ def fit_motion(
         Rs = np.stack([np.maximum(r[1], 1e-12) for r in rates])
         Rw = np.stack([r[2] for r in rates])
         cov = np.diag((Rs**2).ravel())
-        if rate_cov is not None and all(len(r) > 3 for r in rates):
+        if rate_bias_cov is not None:
+            cov = cov + np.asarray(rate_bias_cov, float)
+        elif rate_cov is not None and all(len(r) > 3 for r in rates):
             Jr = np.concatenate([r[3] for r in rates])  # (3K, p)
             cov = cov + Jr @ rate_cov @ Jr.T
         Lr = np.linalg.cholesky(cov)

@@ -150,3 +150,24 @@ def test_temperature_coefficient_coverage_on_a_drifting_imu():
         # conservative is allowed here (the accelerometer's drift is mostly flicker, which the random
         # walk model overstates at long times); too narrow is not
         assert c1 >= 0.5 and c2 >= 0.86, f"{sensor}: {100 * c1:.0f}% within 1 sigma, {100 * c2:.0f}% within 2"
+
+
+def test_turntable_coverage_with_the_full_stochastic_model():
+    # bias instability and random walk on the gyro: the bias wanders between the rests, which fix it,
+    # and the spins, which use it. With the rests' fit's covariance alone (the bias at the start) the
+    # scale and misalignment from known rates were covered 50 % / 85 % and 55 % / 84 % (1 / 2 sigma) on
+    # these seeds; with the drift since the rests in the error of the bias at each segment
+    # (gyro.bias_error_cov) 64 % / 89 % and 69 % / 94 %
+    from analysis.simulate import preset
+
+    model = preset("bmi088")
+    runs = []
+    for s in range(24):
+        rng = np.random.default_rng(1300 + s)
+        rec = motion_recording(turntable_sequence(1.0, spin_s=10.0, rest_s=3.0, rng=rng), 100.0, model, seed=rng)
+        segs = rec.meta["truth"]["segments"]
+        rates = np.array([x["rate"] for x in segs if x["kind"] == "spin"])
+        ups = [x["up"] for x in segs if x["kind"] == "rest"]
+        runs.append((C.fit(rec, poses=ups, rotations={"rates": rates, "angles": {}}, use_gravity_rotations=False),
+                     rec.meta["truth"]))
+    _assert_coverage(_collect(runs), ["gyro.scale", "gyro.misalignment"])
