@@ -178,14 +178,87 @@ def reader_options(fmt: str) -> tuple[str, ...]:
     return tuple(q.name for q in params if q.kind in kinds and q.name != "progress" and not q.name.startswith("_"))
 
 
-def check_options(path, fmt: str, options: dict) -> None:
-    """Raise InputError for an option the reader of ``fmt`` does not take (a misspelt unit
-    option must not leave deg/s read as rad/s without a word)."""
+def check_options(path, fmt: str, options: dict) -> dict:
+    """The options for the reader of ``fmt``, their values checked; InputError for an option the
+    reader does not take (a misspelt unit option must not leave deg/s read as rad/s without a
+    word) or a value of the wrong kind.
+
+    Options the reader declares as ``bool``, ``int``, ``float`` or ``str`` (optionally ``| None``)
+    take that kind: text from a command line is parsed (``header=false``, ``skip_rows=3``), whole
+    floats are ints, floats must be finite; anything else (``header="no thanks"``, ``rate_hz=inf``,
+    ``instance=1.5``) is refused naming the option. Other options are the reader's to check.
+    """
     takes = reader_options(fmt)
     unknown = sorted(set(options) - set(takes) - {"progress"})
     if unknown:
         raise InputError(path, f"the {fmt} reader has no option {', '.join(unknown)}; "
                                + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))
+    kinds = _option_kinds(fmt)
+    return {k: (_option_value(path, fmt, k, v, kinds[k]) if k in kinds else v) for k, v in options.items()}
+
+
+_SCALARS = {"bool": bool, "int": int, "float": float, "str": str}
+
+
+def _option_kinds(fmt: str) -> dict:
+    """``{option: (kind, optional)}`` for the reader's options annotated as a plain scalar."""
+    import inspect
+
+    mod = reader_module(fmt)
+    if mod is None:
+        return {}
+    out = {}
+    funcs = [_func(mod, "read", fmt), getattr(mod, f"read_{fmt.replace('-', '_')}", None)]
+    for f in (f for f in funcs if callable(f)):
+        for q in list(inspect.signature(f).parameters.values())[1:]:
+            ann = q.annotation if isinstance(q.annotation, str) else getattr(q.annotation, "__name__", None)
+            if not ann:
+                continue
+            parts = [a.strip() for a in ann.split("|")]
+            optional = "None" in parts
+            parts = [a for a in parts if a != "None"]
+            if len(parts) == 1 and parts[0] in _SCALARS:
+                out.setdefault(q.name, (parts[0], optional))
+    return out
+
+
+def _option_value(path, fmt: str, name: str, v, kind):
+    import math
+
+    want, optional = kind
+    if v is None and optional:
+        return None
+    bad = InputError(path, f"the {fmt} reader's option {name} wants "
+                           + {"bool": "true or false", "int": "a whole number", "float": "a finite number",
+                              "str": "text"}[want] + f", not {v!r}")
+    if want == "bool":
+        if isinstance(v, bool):
+            return v
+        if isinstance(v, (int, float)) and v in (0, 1):
+            return bool(v)
+        if isinstance(v, str) and v.strip().lower() in ("true", "yes", "on", "1", "false", "no", "off", "0"):
+            return v.strip().lower() in ("true", "yes", "on", "1")
+        raise bad
+    if want == "str":
+        if isinstance(v, str):
+            return v
+        if isinstance(v, int) and not isinstance(v, bool):  # a command line parses -O message=5 as a number
+            return str(v)
+        raise bad
+    if isinstance(v, bool):
+        raise bad
+    if isinstance(v, str):
+        try:
+            v = float(v.strip())
+        except ValueError:
+            raise bad from None
+    if not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise bad
+    if want == "int":
+        if float(v) != int(v):
+            raise bad
+        return int(v)
+    return float(v)
 
 
 def read(path, format: str | None = None, **options) -> Recording:
@@ -221,7 +294,7 @@ def read(path, format: str | None = None, **options) -> Recording:
     f = _func(mod, "read", fmt)
     if f is None:
         raise InputError(path, f"the {fmt} module has no reader")
-    check_options(path, fmt, options)
+    options = check_options(path, fmt, options)
     rec = f(path, **options)
     rec.meta.setdefault("format", fmt)
     return rec

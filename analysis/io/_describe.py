@@ -54,7 +54,7 @@ def describe(path, format: str | None = None, *, full_read_bytes: int = FULL_REA
 
     fmt = format or io.detect(path)
     if fmt in io.FORMATS:
-        io.check_options(path, fmt, options)
+        options = io.check_options(path, fmt, options)
     p = Path(path)
     size = p.stat().st_size if p.is_file() else 0
     if size > full_read_bytes and fmt == "parquet":

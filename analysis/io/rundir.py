@@ -100,6 +100,27 @@ def sniff(path) -> bool:
     return True
 
 
+def _segments(run: Path, segments) -> set:
+    """The segment numbers asked for: an int, text like ``"0,2"`` (a command line) or integers."""
+    items = segments.replace(";", ",").split(",") if isinstance(segments, str) else \
+        [segments] if isinstance(segments, (int, float)) else segments
+    try:
+        items = list(items)
+        out = set()
+        for s in items:
+            f = float(s.strip()) if isinstance(s, str) else s
+            if isinstance(f, bool) or not isinstance(f, (int, float)) or f != f or f in (float("inf"), -float("inf")) \
+                    or f != int(f) or f < 0:
+                raise ValueError
+            out.add(int(f))
+    except (TypeError, ValueError):
+        raise InputError(run, f"option segments wants segment numbers (0, 1, ...: an integer, a list, or text "
+                              f"like 0,2), not {segments!r}") from None
+    if not out:
+        raise InputError(run, "option segments is empty: name at least one segment")
+    return out
+
+
 def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     """Read every sample of a run directory.
 
@@ -127,7 +148,7 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     run = Path(path)
     man = read_manifest(run)
     files = data_files(run)
-    want = None if segments is None else {int(s) for s in segments}
+    want = None if segments is None else _segments(run, segments)
     skipped = []
     extra = ("device_time", "counter", "host_mono", "host_wall", "segment") if host_time else ("segment",)
     cols = ["t", *CHANNELS, "temp", *extra]

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 
 import numpy as np
 import pytest
@@ -365,3 +366,40 @@ def test_parquet_columns_have_a_spare_slot(tmp_path, rec):
     x = spare_slot_phase(back.data)
     assert x is not None and x.shape == (6, len(rec) + 1)
     np.testing.assert_array_equal(x[:, 1:], rec.data.T)
+
+
+def test_reader_option_values_are_checked_and_command_line_text_parsed(tmp_path, rec):
+    """Options declared bool/int/float/str take that kind (text from -O parsed); a wrong kind is a
+    one-line InputError naming the option, not a Python error from inside the reader."""
+    path = tmp_path / "g.csv"
+    lines = ["# a comment line", "time,gyro_x,gyro_y,gyro_z"]
+    lines += [f"{rec.t[i]:.6f},{rec.data[i, 0]:.9g},{rec.data[i, 1]:.9g},{rec.data[i, 2]:.9g}" for i in range(len(rec))]
+    path.write_text("\n".join(lines) + "\n")
+    a = io.read(path, "generic-csv", skip_rows=1, header=True)
+    b = io.read(path, "generic-csv", skip_rows="1", header="true")  # as -O skip_rows=1 -O header=true give them
+    np.testing.assert_array_equal(a.data, b.data)
+    headless = tmp_path / "h.csv"
+    headless.write_text("\n".join(lines[2:]) + "\n")
+    c = io.read(headless, "generic-csv", header="false", columns="t=0,gx=1,gy=2,gz=3")  # "false" is False
+    np.testing.assert_array_equal(c.data, a.data)
+    for opts, msg in [({"header": "maybe"}, "option header wants true or false, not 'maybe'"),
+                      ({"skip_rows": 1.5}, "option skip_rows wants a whole number, not 1.5"),
+                      ({"rate_hz": float("inf")}, "option rate_hz wants a finite number, not inf"),
+                      ({"g0": "abc"}, "option g0 wants a finite number"),
+                      ({"gyro_unit": 5.0}, "option gyro_unit wants text")]:
+        with pytest.raises(InputError, match=re.escape(msg)):
+            io.read(path, "generic-csv", **opts)
+    with pytest.raises(InputError, match="option instance wants a whole number"):
+        io.read(path, "tlog", instance=1.5)  # refused before the file is opened
+
+
+def test_rundir_segments_option(tmp_path):
+    from analysis.io.rundir import _segments
+
+    assert _segments(tmp_path, [1]) == {1} and _segments(tmp_path, 2) == {2}
+    assert _segments(tmp_path, "0,2") == {0, 2} and _segments(tmp_path, (0.0, 3)) == {0, 3}
+    for bad in (float("inf"), "1,x", [-1], [1.5], {"a": 1}, True, [None]):
+        with pytest.raises(InputError, match="option segments wants segment numbers"):
+            _segments(tmp_path, bad)
+    with pytest.raises(InputError, match="option segments is empty"):
+        _segments(tmp_path, [])
