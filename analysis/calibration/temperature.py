@@ -67,6 +67,15 @@ def fit_thermal(
         raise CalibrationError("thermal run: the recording has no temperature column")
     if not 1 <= int(degree) <= 4:
         raise ValueError(f"temperature polynomial degree must be 1..4, got {degree}")
+    if not (np.isfinite(lut_step_c) and lut_step_c > 0):
+        raise ValueError(f"the lookup-table step (lut_step_c, --lut-step) must be > 0 degC, got {lut_step_c:g}")
+    if not np.isfinite(reference_c):
+        raise ValueError(f"the reference temperature (reference_c, --reference-temperature) must be finite, "
+                         f"got {reference_c:g}")
+    if not (np.isfinite(block_s) and block_s > 0):
+        raise ValueError(f"block_s must be > 0, got {block_s:g}")
+    if not (np.isfinite(min_span_c) and min_span_c >= 0):
+        raise ValueError(f"min_span_c must be >= 0 degC, got {min_span_c:g}")
     degree = int(degree)
     x = sensor_block(recording, sensor)
     T = np.asarray(recording.temp, dtype=float)

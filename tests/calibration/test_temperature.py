@@ -89,3 +89,23 @@ def test_thermal_run_refusals(model):
         fit_thermal(notemp, det.static, "accel", reference_c=25.0)
     with pytest.raises(ValueError, match="degree"):
         fit_thermal(flat, det.static, "accel", reference_c=25.0, degree=7)
+
+
+@pytest.mark.parametrize("kw, why", [
+    (dict(lut_step_c=-1.0), "lookup-table step"),
+    (dict(lut_step_c=0.0), "lookup-table step"),
+    (dict(lut_step_c=float("nan")), "lookup-table step"),
+    (dict(reference_c=float("nan")), "reference temperature"),
+])
+def test_bad_temperature_options_are_refused_with_their_name(kw, why):
+    # a negative step made a one-bin lookup table (the whole range's mean) without a word; a zero step a
+    # numpy warning and "arange: cannot compute length"
+    m = make_model(accel={"T": TA}, gyro={"T": TG})
+    th = _thermal(m, 0)
+    det = detect_static(th)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match=why):
+            fit_thermal(th, det.static, "gyro", **{"reference_c": 25.0, **kw})
