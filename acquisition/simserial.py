@@ -28,6 +28,7 @@ import random
 import select
 import signal
 import sys
+import termios
 import threading
 import time
 import tty
@@ -37,9 +38,14 @@ from .protocols import PROTOCOLS
 GPS_EPOCH_OFFSET = 1_400_000_000.0  # an arbitrary GPS time (s) for MIP timestamps
 
 
-#: after a reader opens the port, frames are held back (counted unread) this long: its open is
-#: still configuring the port and would flush them (see SimSerial.run)
-SETTLE_S = 0.2
+#: after a reader opens the port, frames are held back (counted unread) until it has configured
+#: the port (its tcsetattr replaces our VTIME sentinel; pyserial's open flushes the input queue
+#: right after) and SETTLE_S more, or for CONFIGURE_MAX_S when a reader never configures it
+#: (see SimSerial.run). A fixed 0.2 s after the open was exceeded on loaded machines: frames then
+#: vanished in the flush after being counted as sent.
+SETTLE_S = 0.05
+CONFIGURE_MAX_S = 2.0
+_VTIME_SENTINEL = 99  # deciseconds no reader asks for; any tcsetattr of pyserial's sets VTIME
 
 
 class SimSerial:
@@ -127,6 +133,9 @@ class SimSerial:
         m, s = os.openpty()
         name = os.ttyname(s)
         tty.setraw(s)  # no echo, no line discipline before the reader configures the port
+        attrs = termios.tcgetattr(s)
+        attrs[6][termios.VTIME] = _VTIME_SENTINEL  # until the reader's own settings replace it
+        termios.tcsetattr(s, termios.TCSANOW, attrs)
         os.close(s)  # only the reader holds the slave open: hang-up tells us when it is there
         os.set_blocking(m, False)
         self._master = m
@@ -184,6 +193,26 @@ class SimSerial:
                     os.remove(self.link)
             except OSError:
                 pass
+
+    def _reader_configured(self) -> bool:
+        """Whether the port's settings are no longer the ones :meth:`open` left (a reader set them)."""
+        try:
+            fd = os.open(self.pty, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return False
+        try:
+            return termios.tcgetattr(fd)[6][termios.VTIME] != _VTIME_SENTINEL
+        except (OSError, termios.error):
+            return False
+        finally:
+            os.close(fd)
+
+    def _settle(self) -> None:
+        """Wait until a reader that has opened the port has configured it (or CONFIGURE_MAX_S), then SETTLE_S."""
+        until = time.monotonic() + CONFIGURE_MAX_S
+        while not self._stop.is_set() and not self._reader_configured() and time.monotonic() < until:
+            time.sleep(0.002)
+        time.sleep(SETTLE_S)
 
     def _reader_present(self) -> bool:
         p = select.poll()
@@ -296,10 +325,10 @@ class SimSerial:
         if self.wait_for_reader:
             while not self._stop.is_set() and not self._reader_present():
                 time.sleep(0.01)
-            time.sleep(0.2)
+            self._settle()
         t0 = time.monotonic()
         k = 0
-        was_present, settle_until = self._reader_present(), 0.0
+        was_present, settle_until, configured = self._reader_present(), 0.0, True
         plugs = list(self.disconnect_at)
         speed = self.speed if self.speed > 0 else math.inf
         while not self._stop.is_set():
@@ -330,7 +359,8 @@ class SimSerial:
                     until = time.monotonic() + 10.0
                     while not self._stop.is_set() and not self._reader_present() and time.monotonic() < until:
                         time.sleep(0.01)
-                    time.sleep(0.2)
+                    if self._reader_present():
+                        self._settle()
                 continue
             due = int(stream_t * self.rate) + 1 if math.isfinite(speed) else k + 64
             if self.duration is not None:
@@ -343,10 +373,13 @@ class SimSerial:
             # a reader that has just opened the port is still configuring it (pyserial's open
             # flushes the input queue after tcsetattr): frames written then would vanish after being
             # counted as sent. Like a device whose host is not listening yet, hold them back as
-            # unread for SETTLE_S after the port is opened again.
+            # unread until it has configured the port and SETTLE_S more (CONFIGURE_MAX_S at most).
             if present and not was_present:
-                settle_until = now + SETTLE_S
+                settle_until, configured = now + CONFIGURE_MAX_S, False
             was_present = present
+            if present and not configured and now < settle_until:
+                if self._reader_configured():
+                    configured, settle_until = True, now + SETTLE_S
             if present and now < settle_until:
                 present = False
             out, kinds = [], []

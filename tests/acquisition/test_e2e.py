@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -212,3 +213,37 @@ def test_a_csv_line_with_a_nan_counter_does_not_stop_the_recording(tmp_path):
     c = rec.status()["counters"]
     assert c["resyncs"] == 1 and c["samples_missing"] == 1  # the counter says which one
     assert len(aio.read(tmp_path / "run")) == 119
+
+
+@pytest.mark.parametrize("replug", [False, True])
+def test_a_reader_slow_to_configure_the_port_loses_nothing(sims, tmp_path, replug):
+    """A reader descheduled between opening the port and configuring it (a loaded machine; pyserial
+    flushes the input queue right after its tcsetattr) must not lose frames counted as sent: the
+    simulator holds them until the port is configured, however long that takes."""
+    import serial
+
+    sim = sims(protocol="csv", rate_hz=RATE, duration_s=1.5 if not replug else 4.0, wait_for_reader=True,
+               disconnect_at=(1.0,) if replug else (), disconnect_for=0.5).start()
+
+    def slow_open():
+        fd = os.open(sim.sim.pty, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)  # present ...
+        time.sleep(0.6)  # ... but not yet configured, 3x the old fixed wait
+        port = serial.Serial(sim.sim.pty, 115200, timeout=0.05)  # configures, then flushes
+        os.close(fd)
+        return port
+
+    got = b""
+    port = slow_open()
+    t_end = time.monotonic() + 10
+    while sim.thread.is_alive() and time.monotonic() < t_end:
+        try:
+            got += port.read(4096)
+        except serial.SerialException:  # unplugged: reopen, as slowly
+            port.close()
+            assert wait_for(lambda: os.path.exists(sim.sim.pty) and sim.sim._master is not None, 5)
+            time.sleep(0.05)
+            port = slow_open()
+    port.close()
+    st = sim.join()
+    lines = [ln for ln in got.decode(errors="replace").splitlines() if ln and not ln.startswith("#")]
+    assert st["sent"] > 0 and len(lines) == st["sent"], (len(lines), st)
