@@ -43,7 +43,7 @@ GPS_EPOCH_OFFSET = 1_400_000_000.0  # an arbitrary GPS time (s) for MIP timestam
 #: right after) and SETTLE_S more, or for CONFIGURE_MAX_S when a reader never configures it
 #: (see SimSerial.run). A fixed 0.2 s after the open was exceeded on loaded machines: frames then
 #: vanished in the flush after being counted as sent.
-SETTLE_S = 0.05
+SETTLE_S = 0.2
 CONFIGURE_MAX_S = 2.0
 _VTIME_SENTINEL = 99  # deciseconds no reader asks for; any tcsetattr of pyserial's sets VTIME
 

@@ -55,7 +55,10 @@ def test_every_protocol_over_a_pty(sims, tmp_path, case):
     assert abs(c["samples_missing"] - lost) <= 2, (c, st)
     man = manifest(tmp_path / "run")
     assert man["counters"] == {**man["counters"], **c} and man["stopped"] and man["state"] == "stopped"
-    assert man["rate_hz"] == pytest.approx(RATE, rel=0.01)
+    # a host-clock stream (VectorNav ASCII) has only receive times: over this 2 s run the rate's
+    # error is the receive latency's jitter over the baseline, and a loaded CI machine (tests on
+    # both cores) has given 1.0 % (197.99 Hz; 1 run in 12 with three CPU burners beside it)
+    assert man["rate_hz"] == pytest.approx(RATE, rel=0.01 if timed else 0.02)
 
     r = aio.read(tmp_path / "run", host_time=True)
     assert len(r) == st["sent"] and (np.diff(r.t) > 0).all()
@@ -236,14 +239,21 @@ def test_a_reader_slow_to_configure_the_port_loses_nothing(sims, tmp_path, replu
     port = slow_open()
     t_end = time.monotonic() + 10
     while sim.thread.is_alive() and time.monotonic() < t_end:
-        try:
-            got += port.read(4096)
-        except serial.SerialException:  # unplugged: reopen, as slowly
+        try:  # what is queued (a read(size) that meets the hang-up drops what it had gathered)
+            got += port.read(port.in_waiting or 1)
+        except (serial.SerialException, OSError):  # unplugged: reopen, as slowly
             port.close()
             assert wait_for(lambda: os.path.exists(sim.sim.pty) and sim.sim._master is not None, 5)
             time.sleep(0.05)
             port = slow_open()
-    port.close()
     st = sim.join()
+    while True:  # what is still queued when the simulator ends (a loaded reader lags)
+        chunk = port.read(port.in_waiting or 1)
+        if not chunk:
+            break
+        got += chunk
+    port.close()
     lines = [ln for ln in got.decode(errors="replace").splitlines() if ln and not ln.startswith("#")]
-    assert st["sent"] > 0 and len(lines) == st["sent"], (len(lines), st)
+    ts = [round(float(ln.split(",")[0]) * RATE) for ln in lines]
+    gaps = [(a, b) for a, b in zip(ts, ts[1:]) if b != a + 1]
+    assert st["sent"] > 0 and len(lines) == st["sent"], f"{len(lines)} lines, {sorted(st.items())}, gaps {gaps}, first {ts[:1]}"
