@@ -98,6 +98,10 @@ def defer_registries() -> bool:
     """
     with _lock:
         try:
+            # the package first, as every other importer does: importing a submodule first takes
+            # its module lock before the package's, and a thread importing numba meanwhile then
+            # meets numba.core.caching half made ("cannot import name 'NullCache'")
+            import numba  # noqa: F401
             from numba.core import caching
             from numba.core.runtime import rtsys
         except ImportError:

@@ -215,3 +215,34 @@ def test_defer_registries_stands_aside_without_the_parts_it_needs():
         print(s.defer_registries(), getattr(caching.Cache.load_overload, "_imunoise_deferred", False))
     """)
     assert out == "False False"
+
+
+def test_defer_registries_beside_a_thread_importing_numba():
+    """The warm-up thread installs the deferral while the main thread may be importing numba (a
+    small file is read before numba is in): neither may meet a half-made numba module. (Importing
+    numba.core.caching before the package did exactly that: "cannot import name 'NullCache' from
+    partially initialized module", which failed an analysis job in CI.)"""
+    for delay in (0.0, 0.02, 0.08):
+        out = _run(f"""
+            import threading, time
+            import numpy
+            from analysis import _numba_start as s
+            errors = []
+            def warm():
+                time.sleep({delay})
+                try:
+                    assert s.defer_registries()
+                except Exception as e:
+                    errors.append(repr(e))
+            th = threading.Thread(target=warm)
+            th.start()
+            try:
+                import numba
+                from analysis.noise import _kernels
+                _kernels.warm_up()
+            except Exception as e:
+                errors.append("main: " + repr(e))
+            th.join()
+            print(errors or "ok")
+        """)
+        assert out == "ok", (delay, out)
