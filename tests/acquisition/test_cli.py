@@ -15,16 +15,14 @@ from tests.acquisition.conftest import IMUNOISE, ROOT, acquire_cmd, manifest, po
 RATE = 200.0
 
 
-def test_kill_9_loses_at_most_one_second_then_the_run_continues(sims, tmp_path):
-    link = tmp_path / "imu0"
-    sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=60.0, link=str(link), wait_for_reader=True)
-    run = tmp_path / "run"
-    p = popen(acquire_cmd("--port", link, "--protocol", "vectornav", "--baud", 115200, "--run-dir", run,
-                          "--status-every", 0))
+def _kill_9_after(sim, run, cmd, frames: float) -> int:
+    """Start ``imunoise acquire`` (cmd) on the simulator, SIGKILL it once ``frames`` have been
+    sent, stop the simulator; returns the frames sent by the kill."""
+    p = popen(cmd)
     try:
         assert wait_for(lambda: (run / "manifest.json").exists(), 20), p.stderr.read() if p.poll() is not None else ""
         sim.start()
-        assert wait_for(lambda: sim.sim.stats()["sent"] >= 4 * RATE, 15)
+        assert wait_for(lambda: sim.sim.stats()["sent"] >= frames, 15, step=0.002)
         sent = sim.sim.stats()["sent"]
         p.send_signal(signal.SIGKILL)
         p.wait(10)
@@ -32,6 +30,15 @@ def test_kill_9_loses_at_most_one_second_then_the_run_continues(sims, tmp_path):
         if p.poll() is None:
             p.kill()
     sim.stop()
+    return sent
+
+
+def test_kill_9_loses_at_most_one_second_then_the_run_continues(sims, tmp_path):
+    link = tmp_path / "imu0"
+    sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=60.0, link=str(link), wait_for_reader=True)
+    run = tmp_path / "run"
+    sent = _kill_9_after(sim, run, acquire_cmd("--port", link, "--protocol", "vectornav", "--baud", 115200,
+                                                "--run-dir", run, "--status-every", 0), 4 * RATE)
     r = aio.read(run)
     lost = sent - len(r)
     assert 0 <= lost <= RATE * 1.0 + 20, f"kill -9 lost {lost} samples ({lost / RATE:.2f} s)"
@@ -68,18 +75,8 @@ def test_kill_9_in_the_first_seconds_also_loses_at_most_one_second(sims, tmp_pat
     link = tmp_path / "imu0"
     sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=30.0, link=str(link), wait_for_reader=True)
     run = tmp_path / "run"
-    p = popen(acquire_cmd("--port", link, "--protocol", "vectornav", "--run-dir", run, "--status-every", 0))
-    try:
-        assert wait_for(lambda: (run / "manifest.json").exists(), 20), p.stderr.read() if p.poll() is not None else ""
-        sim.start()
-        assert wait_for(lambda: sim.sim.stats()["sent"] >= at_s * RATE, 15, step=0.002)
-        sent = sim.sim.stats()["sent"]
-        p.send_signal(signal.SIGKILL)
-        p.wait(10)
-    finally:
-        if p.poll() is None:
-            p.kill()
-    sim.stop()
+    sent = _kill_9_after(sim, run, acquire_cmd("--port", link, "--protocol", "vectornav", "--run-dir", run,
+                                                "--status-every", 0), at_s * RATE)
     kept = len(aio.read(run)) if any((run / "data").glob("*.parquet")) else 0
     lost = sent - kept
     assert 0 <= lost <= RATE * 1.0 + 20, f"kill -9 at {at_s} s lost {lost} of {sent} samples ({lost / RATE:.2f} s)"

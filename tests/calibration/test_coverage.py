@@ -82,17 +82,22 @@ def test_coverage_known_poses_tumble():
                                       "gyro.g_sensitivity", "gyro.scale", "gyro.misalignment"])
 
 
-def test_coverage_turntable_rates():
-    model = make_model()
+def _turntable_fits(model, seed0: int, *, spin_s: float, rest_s: float, n: int = 24) -> list:
+    """(fit, truth) of n turntable runs, gyro scale and misalignment from the known spin rates only."""
     runs = []
-    for s in range(24):
-        rng = np.random.default_rng(300 + s)
-        rec = motion_recording(turntable_sequence(1.0, spin_s=6.0, rest_s=2.5, rng=rng), 100.0, model, seed=rng)
+    for s in range(n):
+        rng = np.random.default_rng(seed0 + s)
+        rec = motion_recording(turntable_sequence(1.0, spin_s=spin_s, rest_s=rest_s, rng=rng), 100.0, model, seed=rng)
         segs = rec.meta["truth"]["segments"]
         rates = np.array([x["rate"] for x in segs if x["kind"] == "spin"])
         ups = [x["up"] for x in segs if x["kind"] == "rest"]
         runs.append((C.fit(rec, poses=ups, rotations={"rates": rates, "angles": {}}, use_gravity_rotations=False),
                      rec.meta["truth"]))
+    return runs
+
+
+def test_coverage_turntable_rates():
+    runs = _turntable_fits(make_model(), 300, spin_s=6.0, rest_s=2.5)
     _assert_coverage(_collect(runs), ["gyro.scale", "gyro.misalignment"])
 
 
@@ -160,14 +165,5 @@ def test_turntable_coverage_with_the_full_stochastic_model():
     # (gyro.bias_error_cov) 64 % / 89 % and 69 % / 94 %
     from analysis.simulate import preset
 
-    model = preset("bmi088")
-    runs = []
-    for s in range(24):
-        rng = np.random.default_rng(1300 + s)
-        rec = motion_recording(turntable_sequence(1.0, spin_s=10.0, rest_s=3.0, rng=rng), 100.0, model, seed=rng)
-        segs = rec.meta["truth"]["segments"]
-        rates = np.array([x["rate"] for x in segs if x["kind"] == "spin"])
-        ups = [x["up"] for x in segs if x["kind"] == "rest"]
-        runs.append((C.fit(rec, poses=ups, rotations={"rates": rates, "angles": {}}, use_gravity_rotations=False),
-                     rec.meta["truth"]))
+    runs = _turntable_fits(preset("bmi088"), 1300, spin_s=10.0, rest_s=3.0)
     _assert_coverage(_collect(runs), ["gyro.scale", "gyro.misalignment"])

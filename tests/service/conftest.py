@@ -236,3 +236,16 @@ def shared_srv(request, tmp_path_factory):
     """One server per database for the API and schemathesis tests (a server start costs seconds)."""
     with serving(tmp_path_factory.mktemp(f"shared-{request.param}"), request.param, max_upload_bytes=SHARED_LIMIT) as s:
         yield s
+
+
+@pytest.fixture(scope="module")
+def srv(shared_srv):
+    """The shared server of the module's database (a module may define its own ``srv``)."""
+    return shared_srv
+
+
+@pytest.fixture(scope="module")
+def c(srv):
+    """An HTTP client of ``srv``, one per module."""
+    with srv.client() as client:
+        yield client

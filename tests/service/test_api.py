@@ -16,17 +16,6 @@ LIMIT = SHARED_LIMIT
 
 
 @pytest.fixture(scope="module")
-def srv(shared_srv):
-    return shared_srv
-
-
-@pytest.fixture(scope="module")
-def c(srv):
-    with srv.client() as client:
-        yield client
-
-
-@pytest.fixture(scope="module")
 def run_id(srv, c, csv_small):
     r = c.post("/api/v1/runs/upload", files={"file": ("static.csv", csv_small.read_bytes())}, headers=srv.auth)
     assert r.status_code == 201, r.text

@@ -11,17 +11,6 @@ from tests.service.conftest import wait_analysis
 JSON = {"Content-Type": "application/json"}
 
 
-@pytest.fixture(scope="module")
-def srv(shared_srv):
-    return shared_srv
-
-
-@pytest.fixture(scope="module")
-def c(srv):
-    with srv.client() as client:
-        yield client
-
-
 @pytest.mark.parametrize("method, path, body, where", [
     ("POST", "/api/v1/devices", '{"name": "nan-dev", "port": "/dev/null", "protocol": "csv", "rate_hz": NaN}', "rate_hz"),
     ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": Infinity}', "duration_s"),
