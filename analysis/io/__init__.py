@@ -197,7 +197,7 @@ def check_options(path, fmt: str, options: dict) -> dict:
     return {k: (_option_value(path, fmt, k, v, kinds[k]) if k in kinds else v) for k, v in options.items()}
 
 
-_SCALARS = {"bool": bool, "int": int, "float": float, "str": str}
+_SCALARS = ("bool", "int", "float", "str")  # the annotations check_options enforces
 
 
 def _option_kinds(fmt: str) -> dict:

@@ -18,6 +18,7 @@ file is complete (written under a temporary dot-name, fsynced, renamed), so ``pa
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -109,8 +110,7 @@ def _segments(run: Path, segments) -> set:
         out = set()
         for s in items:
             f = float(s.strip()) if isinstance(s, str) else s
-            if isinstance(f, bool) or not isinstance(f, (int, float)) or f != f or f in (float("inf"), -float("inf")) \
-                    or f != int(f) or f < 0:
+            if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) or f != int(f) or f < 0:
                 raise ValueError
             out.add(int(f))
     except (TypeError, ValueError):

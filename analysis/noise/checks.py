@@ -32,6 +32,7 @@ import numpy as np
 
 from analysis.errors import ImunoiseError
 from analysis.noise import _kernels, units
+from analysis.si import G_UNITS
 from analysis.types import Recording, sensor_of
 
 MIN_SAMPLES = 256  # fewer clean samples than this: refuse (no tau range to fit)
@@ -403,7 +404,8 @@ def line_avar(f_hz: float, rate: float, resolution_hz: float = 0.0):
 def _accel_unit_suspect(norm: float) -> str | None:
     """'g' or 'mg' when a static accelerometer's magnitude (taken as m/s^2) is gravity in those
     units (within 20 %, wider than any scale error a working sensor has), else None."""
-    for unit, g in (("g", 1.0), ("mg", 1e3)):
+    for unit in ("g", "mg"):
+        g = 1.0 / G_UNITS[unit]  # gravity in that unit
         if 0.8 * g < norm < 1.25 * g:
             return unit
     return None
@@ -490,10 +492,10 @@ def prepare(
     if b - a < min_samples:
         # the findings that cut the recording, in the message itself: a refusal is all a caller
         # may get to see (the CLI prints it alone, the report is not written)
-        why = [c.message for c in checks if c.severity != "info"]
-        why += [f"{c.channel}: {c.message}" for lst in ch_checks.values() for c in lst if c.severity != "info"]
         if b - a == n:
             raise ImunoiseError(f"only {n} samples (need {min_samples} for an Allan-variance fit)")
+        why = [c.message for c in checks if c.severity != "info"]
+        why += [f"{c.channel}: {c.message}" for lst in ch_checks.values() for c in lst if c.severity != "info"]
         raise ImunoiseError(
             f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} of {n} samples "
             f"(need {min_samples})" + (": " + "; ".join(why) if why else "")
@@ -542,13 +544,13 @@ def prepare(
     unit = None
     if len(acc) == 3 and ws.shape[0] >= 1:
         # units: at rest the three axes read gravity, 9.81 m/s^2; in g or mg they read 1 or 1000
-        gm = float(np.linalg.norm(ws[:, acc].sum(axis=0) / (ws.shape[0] * L) + wref[acc]))
+        gm = float(np.linalg.norm(_blocks_from_windows(ws[:, acc], wref[acc], L, 1)[0][0]))  # the whole mean
         unit = _accel_unit_suspect(gm)
         if unit:
             checks.append(Check("accel_units", "warning",
                                 f"the accelerometers read {gm:.4g} m/s^2 at rest, where gravity gives {units.G0:.4g}: "
                                 f"the samples look like {unit}, not m/s^2, and every accelerometer term would come out "
-                                f"{1.0 / (units.G0 * (1.0 if unit == 'g' else 1e-3)):.3g} times its true value "
+                                f"{1.0 / (units.G0 * G_UNITS[unit]):.3g} times its true value "
                                 f"(for a generic CSV give accel_unit={unit}, e.g. -O accel_unit={unit})",
                                 data={"norm": gm, "looks_like": unit}))
     if len(acc) == 3 and ws.shape[0] >= 100:
