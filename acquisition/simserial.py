@@ -149,22 +149,26 @@ class SimSerial:
         self.path = self.link or name
         return self.path
 
+    def _on_slave(self, ask, default):
+        """``ask(fd)`` on a brief non-blocking open of the reader's side of the pty (the reader
+        keeps its own open); ``default`` when it cannot be opened or asked."""
+        try:
+            fd = os.open(self.pty, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return default
+        try:
+            return ask(fd)
+        except (OSError, termios.error):
+            return default
+        finally:
+            os.close(fd)
+
     def _unread(self) -> int:
         """Bytes written but not yet read by the reader (the slave side's input queue)."""
         import fcntl
         import struct
-        import termios
 
-        try:
-            fd = os.open(self.pty, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
-        except OSError:
-            return 0
-        try:
-            return struct.unpack("i", fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0"))[0]
-        except OSError:
-            return 0
-        finally:
-            os.close(fd)
+        return self._on_slave(lambda fd: struct.unpack("i", fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0"))[0], 0)
 
     def _unplug(self) -> None:
         # let the reader take what was sent (up to 2 s; a loaded machine's reader can take more than
@@ -196,16 +200,7 @@ class SimSerial:
 
     def _reader_configured(self) -> bool:
         """Whether the port's settings are no longer the ones :meth:`open` left (a reader set them)."""
-        try:
-            fd = os.open(self.pty, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
-        except OSError:
-            return False
-        try:
-            return termios.tcgetattr(fd)[6][termios.VTIME] != _VTIME_SENTINEL
-        except (OSError, termios.error):
-            return False
-        finally:
-            os.close(fd)
+        return self._on_slave(lambda fd: termios.tcgetattr(fd)[6][termios.VTIME] != _VTIME_SENTINEL, False)
 
     def _settle(self) -> None:
         """Wait until a reader that has opened the port has configured it (or CONFIGURE_MAX_S), then SETTLE_S."""
