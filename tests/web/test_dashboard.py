@@ -212,6 +212,8 @@ def test_export_downloads(page, lab, tmp_path):
     d.save_as(tmp_path / "noise.json")
     got, want = json.loads((tmp_path / "noise.json").read_text()), json.loads(export(result, "json", combine="axis"))
     assert got.pop("exported") and want.pop("exported")  # a time stamp of its own
+    for doc in (got, want):  # which the header's comment repeats (the two exports may be a second apart)
+        doc["comment"] = [re.sub(r"exported: \S+", "exported: <time>", ln) for ln in doc["comment"]]
     assert got == want and got["combine"] == "axis"
 
     # the HTML report is the service's
