@@ -3,10 +3,11 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+AOT_STAMP := $(VENV)/.kernels-built
 
 .PHONY: install browser run test test-fast bench checks clean
 
-install: $(STAMP)
+install: $(STAMP) $(AOT_STAMP)
 
 # Re-installs only when pyproject.toml changes; `make install` is otherwise a no-op.
 $(STAMP): pyproject.toml
@@ -14,6 +15,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test]'
 	@touch $(STAMP)
+
+# The numeric kernels compiled ahead of time (analysis/_aot*.so, analysis._aot_build, ~1 min): a
+# fresh `imunoise analyze` then starts no numba. Rebuilt when a kernel source changes; a failed
+# build says why and leaves numba's JIT to compile them, as without it.
+AOT_SRC := analysis/noise/_kernels.py analysis/deviation/_nb_phase.py analysis/deviation/_nb_diff.py \
+           analysis/deviation/_nb_mdev.py analysis/deviation/noise_id.py analysis/noise/_covkernel.py \
+           analysis/noise/_fitkernels.py analysis/noise/covariance.py analysis/_jit.py analysis/_aot_build.py
+$(AOT_STAMP): $(STAMP) $(AOT_SRC)
+	$(BIN)/python -m analysis._aot_build
+	@touch $(AOT_STAMP)
 
 # Debian's chromium + chromium-driver for the dashboard tests (no-op when present).
 browser:
@@ -36,4 +47,4 @@ checks: install
 	bash ../shared/checks/run
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build *.egg-info analysis/_aot.json analysis/_aot.*.so

@@ -344,13 +344,15 @@ class _WarmUp:
     def _run(self):
         import sys
 
-        from analysis import _numba_start
+        from analysis import _jit, _numba_start
 
         try:
             # numba's BLAS and LAPACK without all of scipy.linalg (0.15-0.25 s), until the kernels are in
+            # (the ahead-of-time build looks LAPACK up the same way, the first time the fit needs it)
             mine = self._preload and _numba_start.preload()
             try:
-                _numba_start.defer_registries()  # cached kernels loaded without numba's compiler set-up
+                if _jit.status() != "ahead-of-time":  # kernels built ahead of time need no numba at all
+                    _numba_start.defer_registries()  # cached kernels loaded without numba's compiler set-up
                 from analysis.noise import _kernels as check_kernels
                 from analysis.noise import checks  # noqa: F401
 

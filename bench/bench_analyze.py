@@ -146,6 +146,9 @@ def main(argv=None) -> int:
         agree = abs(base["check"]["gx"][1] / ours_dev - 1)
         n = doc["samples"]
         print(f"\nrecording: {n} rows x 6 channels ({args.hours:g} h at {args.rate:g} Hz), {len(taus)} octave taus")
+        from analysis import _jit
+
+        print(f"kernels of imunoise: {_jit.status()} (analysis._jit)")
         print(f"medians of {args.runs} alternating runs (all: {json.dumps({k: [round(x, 2) for x in v] for k, v in all_runs.items()})})")
         print(f"{'pipeline':34s} {'wall s':>8s} {'vs baseline':>12s}")
         print(f"{'baseline: pandas.read_csv':34s} {base['read']:8.2f}   (fastest baseline run)")

@@ -23,7 +23,7 @@ summation error stays ~ eps * sqrt(N / _BLOCK).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from analysis._jit import njit
 
 _BLOCK = 2048
 _FM = {"reassoc", "contract"}
@@ -64,7 +64,7 @@ def _sq(x, a, b, m, order):
     return _sq3(x, a, b, m)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], int64, int64, int64, float64[::1]",))
 def fused_small(x, ms, order, i0, i1, out):
     """Add to ``out[t]`` the terms ``i0 <= i < i1`` of S_order(ms[t]) for every t (cache-blocked)."""
     N = x.shape[0]
@@ -79,7 +79,7 @@ def fused_small(x, ms, order, i0, i1, out):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], int64, int64, int64, float64[::1]",))
 def strided_large(x, ms, order, part, nparts, out):
     """Add to ``out[t]`` this worker's share (columns ``part`` of ``nparts``) of S_order(ms[t]).
 
@@ -106,7 +106,7 @@ def strided_large(x, ms, order, part, nparts, out):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], int64, int64, int64, float64[::1]",))
 def nonoverlapping(x, ms, order, part, nparts, out):
     """Non-overlapping S_order(m): terms at i = 0, m, 2m, ... (SP 1065 eq. 7 and 17).
 
@@ -147,7 +147,7 @@ def _reflected(x, k):
     return x[k]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], float64[::1]",))
 def total_edges(x, ms, out):
     """Add to ``out[t]`` the TOTDEV terms that reach into the reflected extensions.
 

@@ -27,7 +27,7 @@ is read once per tau, with the rows' start values accumulated during the same sw
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from analysis._jit import njit
 
 _BLOCK = 2048
 _FM = {"reassoc", "contract"}
@@ -215,7 +215,7 @@ def _rows4(x, base, L, m, st, r):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], int64, int64, float64[::1]",))
 def mod_small(x, ms, j0, j1, out):
     """Add the terms j0 <= j < j1 of S(ms[t]) to out[t], all taus per cache block."""
     N = x.shape[0]
@@ -250,7 +250,7 @@ def mod_small(x, ms, j0, j1, out):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64[::1], int64, int64, float64[::1]",))
 def mod_large(x, ms, part, nparts, out):
     """Add this worker's rows (``part`` of ``nparts``) of S(ms[t]) to out[t].
 

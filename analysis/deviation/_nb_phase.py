@@ -23,7 +23,7 @@ compensation.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from analysis._jit import njit
 
 _BLOCK = 64  # samples summed plainly before they enter the double-double accumulator
 _TILE = 1024  # rows of a (N, C) input handled channel by channel while they sit in cache
@@ -156,7 +156,11 @@ def _integrate_blocks(y, a, b, sh, hl, dt, x):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float64[:, :], int64, int64, float64[::1], float64[:, ::1]",
+          "float64[:, ::1], int64, int64, float64[::1], float64[:, ::1]",
+      ))
 def chunk_sums(y, r0, r1, shift, out):
     """Double-double sum of ``y[r, c] - shift[c]`` over rows ``r0 <= r < r1``, per channel.
 
@@ -173,7 +177,11 @@ def chunk_sums(y, r0, r1, shift, out):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float64[:, :], int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
+          "float64[:, ::1], int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
+      ))
 def integrate(y, r0, r1, shift, g_hi, g_lo, dt, x):
     """Phase ``x[c, r + 1] = dt * sum_{i <= r} (y[i, c] - shift[c])`` for ``r0 <= r < r1``.
 
@@ -192,7 +200,12 @@ def integrate(y, r0, r1, shift, g_hi, g_lo, dt, x):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float32[::1], int64, int64, float64",
+          "float64[:], int64, int64, float64",
+          "float64[::1], int64, int64, float64",
+      ))
 def chunk_sums1(y, r0, r1, sh):
     """:func:`chunk_sums` for one channel (1-D ``y``, any stride): ``(hi, lo, n_bad)``."""
     acc = np.zeros(3)
@@ -200,7 +213,12 @@ def chunk_sums1(y, r0, r1, sh):
     return acc[0], acc[1], int(acc[2])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float32[::1], int64, int64, float64, float64, float64, float64, float64[::1]",
+          "float64[:], int64, int64, float64, float64, float64, float64, float64[::1]",
+          "float64[::1], int64, int64, float64, float64, float64, float64, float64[::1]",
+      ))
 def integrate1(y, r0, r1, sh, hi, lo, dt, x):
     """:func:`integrate` for one channel: 1-D ``y`` (any stride), 1-D contiguous ``x`` (N + 1)."""
     hl = np.empty(2)
@@ -210,7 +228,12 @@ def integrate1(y, r0, r1, sh, hi, lo, dt, x):
     return 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float32[:, ::1], int64, int64, float64[:, ::1]",
+          "float64[:, :], int64, int64, float64[:, ::1]",
+          "float64[:, ::1], int64, int64, float64[:, ::1]",
+      ))
 def copy_phase(a, r0, r1, x):
     """Copy rows ``r0 <= r < r1`` of (N, C) ``a`` into (C, N) ``x``; return the non-finite count."""
     C = a.shape[1]
@@ -224,7 +247,7 @@ def copy_phase(a, r0, r1, x):
     return bad
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64, int64",))
 def count_nonfinite(x, r0, r1):
     """Number of NaN or infinite values in ``x[r0:r1]`` (1-D)."""
     bad = 0

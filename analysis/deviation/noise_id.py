@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import math
 
-import numba
+from analysis._jit import njit
 import numpy as np
 
 ACF_MIN_AVERAGES = 30  # SP 1065 5.6: the lag-1 ACF method needs about 30 points or more
@@ -56,7 +56,7 @@ _BLOCK = 16384  # elements per cache block of the fused sweep (128 kB, stays in 
 
 # reassoc lets LLVM split the running sums into vector lanes (1.8x here); the sums are of
 # shifted, finite values, so the reordering costs no accuracy that matters for r1.
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, aot=("float64[::1], int64[::1], int64",))
 def lag1_acf_many(x, ms, dmax):
     """Lag-1 autocorrelations of x[::m] differenced d = 0 .. dmax (2 or 3) times, for all m.
 
@@ -227,7 +227,7 @@ def lag1_acf(x: np.ndarray, m: int, dmax: int) -> np.ndarray:
     return lag1_acf_many(x, np.array([int(m)], dtype=np.int64), max(2, int(dmax)))[0, : int(dmax) + 1]
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64, boolean",))
 def b1_ratio(x, m, first_difference):
     """B1 = s^2 / AVAR of the n = (N-1)//m non-overlapped m-averages of the frequency.
 
@@ -260,7 +260,7 @@ def b1_ratio(x, m, first_difference):
     return svar / avar
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _avg(x, i, m, first_difference):
     a = i * m
     b = a + m
@@ -269,7 +269,7 @@ def _avg(x, i, m, first_difference):
     return (x[b] - x[a]) / m
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def avar_mvar_overlapping(x, m):
     """Overlapping AVAR and MVAR at factor m in units of tau0 = 1 (SP 1065 eq. 11, 14).
 
@@ -305,7 +305,7 @@ def avar_mvar_overlapping(x, m):
     return avar, mvar
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64",))
 def rn_ratio(x, m):
     """R(n) = MVAR/AVAR at factor m (overlapping estimators, tau0 = 1), for noise ID.
 

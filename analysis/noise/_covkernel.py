@@ -11,7 +11,7 @@ of the node count is allocated. ``tests/noise/test_covariance.py`` compares the 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from analysis._jit import njit
 
 from analysis.noise.covariance import _E, _FLK_SERIES, _GL_W, _GL_X
 
@@ -112,7 +112,10 @@ def _graded(a, b, E, mesh):
     return k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "int64[::1], int64[::1], float64, float64[::1], float64[::1], float64[::1], float64[::1], int64, float64[:, :, ::1], float64[:, :, :, ::1]",
+      ))
 def pair_sums(m, n, tau0, pw, ser_coef, gl_x, gl_w, E, s1, s2):
     """Per-pair sums ``sum_h cnt w C^p`` into ``s1[p, i, j]`` and ``sum_h cnt w C^p C^q`` into
     ``s2[p, q, i, j]`` (both triangles; not yet normalised), for all pairs i <= j."""

@@ -19,7 +19,7 @@ channel), so the channels can also be fitted on threads.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from analysis._jit import njit
 
 _EPS = np.finfo(np.float64).eps
 
@@ -91,7 +91,7 @@ def _residual(A, b, x, r):
         r[i] = s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[:, ::1], float64[::1], int64",))
 def nnls(A, b, maxiter):
     """``argmin_x ||A x - b||_2`` subject to ``x >= 0`` (Lawson and Hanson's NNLS, algorithm 23.10).
 
@@ -190,7 +190,7 @@ def nnls(A, b, maxiter):
     return x, np.sqrt(rn), 0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[:, ::1]",))
 def tril_inverse(L):
     """Inverse of a lower-triangular matrix (forward substitution, column by column)."""
     n = L.shape[0]
@@ -246,7 +246,10 @@ def _phi(F, W, a, b, s, th, mu, e, rw):
     return q + (2.0 / 3.0) * ld
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[::1], float64[::1]",
+      ))
 def phi(F, W, a, b, s, th):
     """:func:`_phi` with its own work arrays (the objective of ``fit._Problem``)."""
     T = F.shape[0]
@@ -270,7 +273,10 @@ def _pinv(M):
     return out
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True,
+      aot=(
+          "float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[::1], float64[::1], int64, float64, int64",
+      ))
 def gauss_newton(F, W, a, b, s, th0, fixed, value, iters):
     """Minimise phi from ``th0`` with term ``fixed`` (-1: none) held at ``value``.
 

@@ -15,11 +15,11 @@ agree with the row-major variant's to rounding, not bit for bit.
 
 from __future__ import annotations
 
-import numba
+from analysis._jit import njit
 import numpy as np
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _block(x, r, h, lw):
     nb = 0
     sa = 0.0
@@ -35,7 +35,7 @@ def _block(x, r, h, lw):
     return h, lw, nb, sa, sq
 
 
-@numba.njit(cache=True)
+@njit(cache=True, aot=("float64[:, ::1], boolean, int64",))
 def _pass1(data, channel_major, L):
     """max, min, non-finite count and window sums/sums of squares, one pass, few branches."""
     if channel_major:
@@ -68,7 +68,7 @@ def _pass1(data, channel_major, L):
     return hi, lo, bad, ws, wq, ref
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, inline="always")
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, inline="always")
 def _window_moments(x, a, e, r):
     """sum and sum of squares of ``x[a:e] - r`` (reassociated: vectorised, memory speed)."""
     sa = 0.0
@@ -80,7 +80,7 @@ def _window_moments(x, a, e, r):
     return sa, sq
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _extremes(x, a, e):
     """max and min of ``x[a:e]`` skipping NaN, in four lanes (one compare chain is latency-bound)."""
     h0 = h1 = h2 = h3 = -np.inf
@@ -112,7 +112,7 @@ def _extremes(x, a, e):
     return (h2 if h2 > h0 else h0), (l2 if l2 < l0 else l0)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64, float64[:, ::1], float64[:, ::1], int64",))
 def _column_pass(x, L, ws, wq, j):
     """One channel (1-D ``x``): ``(hi, count at hi, lo, count at lo, non-finite, ref)`` and the
     sums of ``x - ref`` and their squares over windows of ``L`` rows into ``ws[:, j]``,
@@ -171,7 +171,7 @@ def _column_pass(x, L, ws, wq, j):
     return h, ch, lw, cl, nb, r
 
 
-@numba.njit(cache=True)
+@njit(cache=True, aot=("float64[:], float64, float64", "float64[::1], float64, float64"))
 def _pass2(x, hi, lo):
     """Counts at the max and min of one column, the next levels inside and their counts."""
     ch = 0
@@ -197,7 +197,7 @@ def _pass2(x, hi, lo):
     return ch, hi2, ch2, cl, lo2, cl2
 
 
-@numba.njit(cache=True)
+@njit(cache=True, aot=("float64[:], float64, float64",))
 def _count_eq(x, hi, lo):
     ch = 0
     cl = 0
@@ -264,7 +264,7 @@ def _by_column(data, L, ch, cl):
     return hi, lo, bad, ws, wq, ref
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], float64",))
 def odd_intervals(t, gap):
     """Indices i where t[i+1] - t[i] <= 0 or > gap."""
     n = t.shape[0]
@@ -284,7 +284,7 @@ def odd_intervals(t, gap):
     return out
 
 
-@numba.njit(cache=True)
+@njit(cache=True, aot=("float64[:, ::1], int64, boolean",))
 def _window_sums(data, L, channel_major):
     if channel_major:
         c, n = data.shape
@@ -326,7 +326,7 @@ def window_sums(data: np.ndarray, L: int):
     return _window_sums(a, int(L), cm)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[:], int64", "float64[::1], int64"))
 def running_median(p, size):
     """Median of every ``size``-point neighbourhood (``size`` odd), the ends extended with the end
     values: ``scipy.ndimage.median_filter(p, size, mode="nearest")``, the same numbers (a median of
@@ -361,7 +361,7 @@ def running_median(p, size):
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, aot=("float64[::1], int64",))
 def positive_intervals(t, stop):
     """The intervals ``t[i + 1] - t[i]`` that are > 0, for ``i < stop - 1`` (no temporaries)."""
     k = 0

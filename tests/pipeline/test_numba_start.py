@@ -10,9 +10,14 @@ import sys
 import textwrap
 
 
+# numba's start-up is what these test: the kernels built ahead of time (analysis._jit) are set aside
+_JIT = "from analysis import _jit as _j; _j.FORCE_JIT = True\n"
+
+
 def _run(code: str) -> str:
     # 600 s: in a fresh clone the first of these compiles the kernels (numba's cache is empty)
-    r = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-c", _JIT + textwrap.dedent(code)], capture_output=True, text=True,
+                       timeout=600)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip()
 
