@@ -314,9 +314,11 @@ _SWITCH_INTERVAL_DEFAULT = __import__("sys").getswitchinterval()
 class _WarmUp:
     """Imports the numeric modules and loads their compiled kernels in a helper thread.
 
-    That is ~0.5 s of Python (numba's start-up, made cheaper by :mod:`analysis._numba_start`:
-    its BLAS probe without all of scipy.linalg, cache loads without its compiler's registries; ~20 kernels from numba's on-disk cache; scipy.special) that
-    needs no data. It overlaps the reading of the file (readers spend most of
+    With the kernels compiled ahead of time (:mod:`analysis._jit`) that is ~0.2 s of Python
+    (the modules, scipy's LAPACK module for the fit, scipy.special); on numba's JIT ~0.5 s
+    (numba's start-up, made cheaper by :mod:`analysis._numba_start`: its BLAS probe without all
+    of scipy.linalg, cache loads without its compiler's registries; ~20 kernels from numba's
+    on-disk cache). None of it needs data. It overlaps the reading of the file (readers spend most of
     their time outside the GIL: Arrow decoding Parquet, numpy copying) and then the first numeric
     steps, which run in ``nogil`` kernels: the kernels are loaded in the order the pipeline needs
     them (checks, deviation, fit) and scipy.special, first needed for the confidence intervals,

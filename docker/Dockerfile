@@ -20,6 +20,8 @@ COPY analysis ./analysis
 COPY acquisition ./acquisition
 COPY service ./service
 COPY web ./web
+# The numeric kernels run on numba's JIT here (cached in the image's first analyses): their
+# ahead-of-time build (make install, analysis/_aot_build.py) needs a C compiler and is for one CPU.
 RUN pip install --no-deps . && imunoise --version
 
 # serial ports belong to group dialout; the data directory is the volume
