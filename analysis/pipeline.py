@@ -249,10 +249,14 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     rec, rate = prep.recording, prep.rate_hz
     n = len(rec)
     prog(0.15, f"Allan deviation of {len(rec.channels)} channel(s) x {n} samples")
+    pre = _prefetch(n + 1, rate, options)
     try:
         res = oadev(rec.data, rate, "freq", options.get("taus", "octave"), confidence=CONFIDENCE, overwrite=consume)
     except ValueError as e:
         raise ImunoiseError(f"cannot compute the Allan deviation: {e}") from None
+    finally:
+        if pre is not None:
+            pre.join()
     prog(0.6, "fitting the noise model")
     channels = {}
     for k, name in enumerate(rec.channels):
@@ -281,6 +285,34 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     }
     prog(1.0, "done")
     return doc
+
+
+def _prefetch(n_phase: int, rate: float, options: dict):
+    """A thread computing the fit's covariance between taus beside the Allan deviation (its
+    kernels wait on memory more than they compute; :func:`analysis.noise.fit.prefetch_covariance`),
+    or None where the taus cannot be worked out here (the Allan deviation then says why)."""
+    from analysis.deviation.api import _n_terms
+    from analysis.deviation.taus import averaging_factors
+    from analysis.noise.fit import MAX_TAU_FRACTION, prefetch_covariance
+
+    try:
+        m = averaging_factors(n_phase, rate, options.get("taus", "octave"))
+        m = m[_n_terms("oadev", n_phase, m) > 1]
+        frac = float(options.get("max_tau_fraction", MAX_TAU_FRACTION))
+    except (TypeError, ValueError):
+        return None  # the Allan deviation reports it
+    if m.size < 3 or np.any(np.diff(m) <= 0):
+        return None
+
+    def run():
+        try:
+            prefetch_covariance(m, n_phase, rate, frac)
+        except Exception:  # noqa: BLE001 - only a head start; the fit computes and reports it itself
+            pass
+
+    t = threading.Thread(target=run, name="imunoise-covariance", daemon=True)
+    t.start()
+    return t
 
 
 def _plain(v):

@@ -354,20 +354,17 @@ def fit_avar(
     tau = np.asarray(tau, dtype=float)
     s = np.asarray(avar, dtype=float)
     m = np.asarray(m, dtype=np.int64)
-    ok = np.isfinite(s) & (s > 0) & (m <= max(2, max_tau_fraction * n_phase)) & (2 * m < n_phase)
+    ok = np.isfinite(s) & (s > 0)
     if ok.sum() < 3:
         raise ValueError(
             f"too few Allan-variance points to fit ({int(ok.sum())}); the recording is too short or constant"
         )
-    tau, s, m = tau[ok], s[ok], m[ok]
-    if len(m) > 40:  # dense taus ("all", "log"): thin to about two per octave, the covariance is O(T^2)
-        keep = [0]
-        for i in range(1, len(m)):
-            if m[i] >= np.sqrt(2.0) * m[keep[-1]]:
-                keep.append(i)
-        if keep[-1] != len(m) - 1:
-            keep.append(len(m) - 1)
-        tau, s, m = tau[keep], s[keep], m[keep]
+    sel = _fitted_points(m, ok, n_phase, max_tau_fraction)
+    if len(sel) < 3:
+        raise ValueError(
+            f"too few Allan-variance points to fit ({len(sel)}); the recording is too short or constant"
+        )
+    tau, s, m = tau[sel], s[sel], m[sel]
     fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra)
     if not trim_short:
         return fit
@@ -387,6 +384,35 @@ def fit_avar(
         fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra)
     fit.excluded_short = dropped
     return fit
+
+
+def _fitted_points(m: np.ndarray, ok: np.ndarray, n_phase: int, max_tau_fraction: float) -> np.ndarray:
+    """Indices of the AVAR points :func:`fit_avar` fits: the valid (``ok``) ones up to the longest
+    tau fitted, thinned to about two per octave where the taus are dense ("all", "log"; the
+    covariance between taus is O(T^2))."""
+    sel = np.flatnonzero(ok & (m <= max(2, max_tau_fraction * n_phase)) & (2 * m < n_phase))
+    if len(sel) > 40:
+        keep = [0]
+        for i in range(1, len(sel)):
+            if m[sel[i]] >= np.sqrt(2.0) * m[sel[keep[-1]]]:
+                keep.append(i)
+        if keep[-1] != len(sel) - 1:
+            keep.append(len(sel) - 1)
+        sel = sel[keep]
+    return sel
+
+
+def prefetch_covariance(m, n_phase: int, rate_hz: float, max_tau_fraction: float = MAX_TAU_FRACTION) -> None:
+    """Compute (into :func:`analysis.noise.covariance.avar_covariance`'s cache) the covariance the
+    fit of an ADEV curve at averaging factors ``m`` will ask for, before the curve exists (taking
+    every point as valid). For a thread beside the Allan deviation, whose kernels leave the CPUs
+    waiting on memory: the first fit then finds it (0.045 s for 23 octave taus). Nothing is
+    returned; a curve with invalid points, or short taus left out of the fit, asks for another
+    and computes it then."""
+    m = np.asarray(m, dtype=np.int64)
+    sel = _fitted_points(m, np.ones(m.shape, dtype=bool), int(n_phase), float(max_tau_fraction))
+    if len(sel) >= 3:
+        avar_covariance(m[sel], int(n_phase), float(rate_hz))
 
 
 def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra) -> NoiseFit:

@@ -183,3 +183,24 @@ def test_html_report_is_offline_and_complete(doc):
         assert label in page, label
     table = text_table(doc)
     assert "deg/h" in table and "ug" in table and table.count("slope") >= 30
+
+
+@pytest.mark.parametrize("taus", ["octave", "log"])
+def test_the_fit_finds_the_covariance_the_pipeline_computed_beside_the_allan_deviation(taus, monkeypatch):
+    # analysis.pipeline._prefetch works out the fit's taus before the curve exists; a wrong guess
+    # would cost a second computation (a second miss, on the main thread), not a wrong number
+    import threading
+
+    from analysis.noise import _covkernel
+    from analysis.noise.covariance import _avar_covariance_cached as cached
+
+    where = []
+    sums = _covkernel.sums
+    monkeypatch.setattr(_covkernel, "sums", lambda *a: where.append(threading.current_thread().name) or sums(*a))
+    rec = static_recording(1800, 100.0, seed=8)
+    cached.cache_clear()
+    doc = analyze(rec, taus=taus)
+    info = cached.cache_info()
+    assert where == ["imunoise-covariance"], where
+    assert info.misses == 1 and info.hits >= len(rec.channels), info
+    assert all(ch["terms"]["N"]["value"] > 0 for ch in doc["channels"].values())
