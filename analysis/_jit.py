@@ -82,29 +82,31 @@ def _load() -> None:
         reason = "not built (make install builds the kernels ahead of time)"
     except (OSError, ValueError) as e:
         reason = f"{INDEX} unreadable: {e}"
-    if reason is None:
-        try:
-            if source_hashes(index["sources"]) != index["sources"]:
-                reason = "kernel sources changed since the build (make install rebuilds it)"
-        except OSError as e:
-            reason = f"a kernel source is missing: {e}"
-    if reason is None and index.get("cpu_flags") is not None:
-        have = _cpu_flags()
-        if have is None or not set(index["cpu_flags"]) <= have:
-            reason = "built on a CPU with features this one lacks"
-    if reason is None:
-        try:
-            from analysis import _aot  # noqa: PLC0415 - the extension module; numpy only
-        except ImportError as e:
-            reason = f"extension module does not import: {e}"
-    if reason is None:
-        for e in index["exports"]:
-            fn = getattr(_aot, e["symbol"], None)
-            if fn is None:
-                reason = f"extension module lacks {e['symbol']}"
-                tables = {}
-                break
-            tables.setdefault((e["module"], e["function"]), {})[tuple(e["key"])] = fn
+    try:
+        if reason is None and source_hashes(index["sources"]) != index["sources"]:
+            reason = "kernel sources changed since the build (make install rebuilds it)"
+        if reason is None and index.get("cpu_flags") is not None:
+            have = _cpu_flags()
+            if have is None or not set(index["cpu_flags"]) <= have:
+                reason = "built on a CPU with features this one lacks"
+        if reason is None:
+            try:
+                from analysis import _aot  # noqa: PLC0415 - the extension module; numpy only
+            except Exception as e:  # noqa: BLE001 - any failure to load it means the JIT
+                reason = f"extension module does not import: {e}"
+        if reason is None:
+            for e in index["exports"]:
+                fn = getattr(_aot, e["symbol"], None)
+                if fn is None:
+                    reason = f"extension module lacks {e['symbol']}"
+                    break
+                tables.setdefault((e["module"], e["function"]), {})[tuple(e["key"])] = fn
+    except OSError as e:
+        reason = f"a kernel source is missing: {e}"
+    except (KeyError, TypeError, AttributeError, ValueError) as e:
+        reason = f"{INDEX} malformed: {type(e).__name__} {e}"
+    if reason is not None:
+        tables = {}
     _state["tables"] = tables
     _state["reason"] = reason
 

@@ -156,6 +156,7 @@ def test_a_call_of_other_types_goes_to_the_jit_and_is_right():
     ("cpu", "built on a CPU with features this one lacks"),
     ("missing", "not built"),
     ("symbol", "extension module lacks"),
+    ("malformed", "/"),  # the index's path, then "malformed"
 ])
 def test_a_stale_or_foreign_build_is_not_used(tmp_path, damage, reason):
     index = json.load(open(_jit.INDEX))
@@ -166,6 +167,8 @@ def test_a_stale_or_foreign_build_is_not_used(tmp_path, damage, reason):
         index["cpu_flags"] = sorted(set(index["cpu_flags"] or []) | {"imunoise_no_such_feature"})
     elif damage == "symbol":
         index["exports"][0]["symbol"] = "no_such_symbol"
+    elif damage == "malformed":
+        del index["exports"][0]["key"]
     path = tmp_path / "_aot.json"
     if damage != "missing":
         path.write_text(json.dumps(index))
@@ -181,6 +184,7 @@ def test_a_stale_or_foreign_build_is_not_used(tmp_path, damage, reason):
     """, path)
     st, kind, res = out.splitlines()
     assert st.startswith("numba JIT: " + reason), st
+    assert damage != "malformed" or "malformed: KeyError" in st, st
     assert kind == "CPUDispatcher"  # numba's own, as if never built
     assert res == "[1]"
 
