@@ -49,6 +49,13 @@ def sources() -> tuple:
     return tuple(_rel(m) for m in KERNEL_MODULES) + EXTRA_SOURCES
 
 
+def parse_spec(spec: str, names: dict) -> tuple:
+    """Argument types from an ``aot`` string: numba's notation (``"float64[::1], int64"``, as
+    ``numba.core.sigutils`` evaluates it, in ``numba.types``), plus ``readonly(float64[:, :])``
+    for a read-only array (a memory-mapped ``.npy`` file)."""
+    return tuple(eval(f"({spec},)", {"__builtins__": {}}, names))  # noqa: S307 - our own source's strings
+
+
 def _release_gil_flags(pc):
     """numba.pycc compiles every export with one ``Flags()``; ours release the GIL (``nogil``)."""
     base = pc.Flags
@@ -76,7 +83,9 @@ def build(out_dir: str | None = None, verbose: bool = True) -> dict:
             from numba.pycc import CC
         except ImportError as e:
             raise RuntimeError(f"numba.pycc is not available ({e}): the kernels run on numba's JIT") from None
-    from numba.core import sigutils
+    from numba import types
+
+    names = dict(types.__dict__, readonly=lambda t: t.copy(readonly=True))
 
     _release_gil_flags(pc)
     for m in KERNEL_MODULES:
@@ -90,7 +99,7 @@ def build(out_dir: str | None = None, verbose: bool = True) -> dict:
             continue
         disp = getattr(sys.modules[modname], qual)
         for i, spec in enumerate(aot):
-            args = sigutils._parse_signature_string(f"({spec},)")
+            args = parse_spec(spec, names)
             disp.compile(args)  # numba's JIT (its cache) gives the return type
             sig = disp.overloads[tuple(args)].signature
             symbol = f"{modname.rsplit('.', 1)[1].lstrip('_')}__{qual}__{i}"

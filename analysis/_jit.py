@@ -196,8 +196,8 @@ def njit(fn=None, *, aot=(), **options):
     """``numba.njit(**options)``, built ahead of time for the argument types in ``aot``.
 
     ``aot`` is a sequence of argument-type strings in numba's notation (``"float64[::1], int64"``,
-    ``"float64[:, ::1], boolean"``); the build (:mod:`analysis._aot_build`) compiles one
-    variant per string. Returns a :class:`Kernel` when the build is usable, numba's dispatcher
+    ``"float64[:, ::1], boolean"``; ``readonly(float64[:])`` for a read-only array); the build
+    (:mod:`analysis._aot_build`) compiles one variant per string. Returns a :class:`Kernel` when the build is usable, numba's dispatcher
     when it is not (see the module docstring).
     """
 

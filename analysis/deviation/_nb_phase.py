@@ -160,6 +160,8 @@ def _integrate_blocks(y, a, b, sh, hl, dt, x):
       aot=(
           "float64[:, :], int64, int64, float64[::1], float64[:, ::1]",
           "float64[:, ::1], int64, int64, float64[::1], float64[:, ::1]",
+          "readonly(float64[:, :]), int64, int64, float64[::1], float64[:, ::1]",
+          "float32[:, ::1], int64, int64, float64[::1], float64[:, ::1]",
       ))
 def chunk_sums(y, r0, r1, shift, out):
     """Double-double sum of ``y[r, c] - shift[c]`` over rows ``r0 <= r < r1``, per channel.
@@ -181,6 +183,8 @@ def chunk_sums(y, r0, r1, shift, out):
       aot=(
           "float64[:, :], int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
           "float64[:, ::1], int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
+          "readonly(float64[:, :]), int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
+          "float32[:, ::1], int64, int64, float64[::1], float64[::1], float64[::1], float64, float64[:, ::1]",
       ))
 def integrate(y, r0, r1, shift, g_hi, g_lo, dt, x):
     """Phase ``x[c, r + 1] = dt * sum_{i <= r} (y[i, c] - shift[c])`` for ``r0 <= r < r1``.
@@ -205,6 +209,7 @@ def integrate(y, r0, r1, shift, g_hi, g_lo, dt, x):
           "float32[::1], int64, int64, float64",
           "float64[:], int64, int64, float64",
           "float64[::1], int64, int64, float64",
+          "readonly(float64[:]), int64, int64, float64",
       ))
 def chunk_sums1(y, r0, r1, sh):
     """:func:`chunk_sums` for one channel (1-D ``y``, any stride): ``(hi, lo, n_bad)``."""
@@ -218,6 +223,7 @@ def chunk_sums1(y, r0, r1, sh):
           "float32[::1], int64, int64, float64, float64, float64, float64, float64[::1]",
           "float64[:], int64, int64, float64, float64, float64, float64, float64[::1]",
           "float64[::1], int64, int64, float64, float64, float64, float64, float64[::1]",
+          "readonly(float64[:]), int64, int64, float64, float64, float64, float64, float64[::1]",
       ))
 def integrate1(y, r0, r1, sh, hi, lo, dt, x):
     """:func:`integrate` for one channel: 1-D ``y`` (any stride), 1-D contiguous ``x`` (N + 1)."""
@@ -233,6 +239,8 @@ def integrate1(y, r0, r1, sh, hi, lo, dt, x):
           "float32[:, ::1], int64, int64, float64[:, ::1]",
           "float64[:, :], int64, int64, float64[:, ::1]",
           "float64[:, ::1], int64, int64, float64[:, ::1]",
+          "readonly(float64[:, :]), int64, int64, float64[:, ::1]",
+          "float64[::1, :], int64, int64, float64[:, ::1]",
       ))
 def copy_phase(a, r0, r1, x):
     """Copy rows ``r0 <= r < r1`` of (N, C) ``a`` into (C, N) ``x``; return the non-finite count."""

@@ -171,7 +171,8 @@ def _column_pass(x, L, ws, wq, j):
     return h, ch, lw, cl, nb, r
 
 
-@njit(cache=True, aot=("float64[:], float64, float64", "float64[::1], float64, float64"))
+@njit(cache=True, aot=("float64[:], float64, float64", "float64[::1], float64, float64",
+                        "readonly(float64[:]), float64, float64"))
 def _pass2(x, hi, lo):
     """Counts at the max and min of one column, the next levels inside and their counts."""
     ch = 0
@@ -197,7 +198,7 @@ def _pass2(x, hi, lo):
     return ch, hi2, ch2, cl, lo2, cl2
 
 
-@njit(cache=True, aot=("float64[:], float64, float64",))
+@njit(cache=True, aot=("float64[:], float64, float64", "readonly(float64[:]), float64, float64"))
 def _count_eq(x, hi, lo):
     ch = 0
     cl = 0

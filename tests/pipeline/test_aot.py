@@ -58,7 +58,7 @@ _CASES = """
     from analysis.simulate.recording import static_recording
     out = {}
     rec = static_recording(600.0, 200.0, "bmi088", seed=3)
-    for ext in ("parquet", "csv"):
+    for ext in ("parquet", "csv", "npy"):  # .npy: read-only memory-mapped strided columns
         p = f"{sys.argv[2]}/r.{ext}"
         io.write(rec, p)
         d = analyze_path(p)
@@ -70,11 +70,15 @@ _CASES = """
     y = rng.standard_normal((40_000, 3)) + 9.81
     inputs = {"1d": y[:, 0].copy(), "2d_c": y, "2d_f": np.asfortranarray(y), "strided": y[::2, 1],
               "f32": y.astype(np.float32), "f32_1d": y[:, 2].astype(np.float32)}
+    np.save(f"{sys.argv[2]}/y.npy", np.c_[np.arange(len(y)), y])
+    ro = np.load(f"{sys.argv[2]}/y.npy", mmap_mode="r")
+    inputs.update(ro_2d=ro[:, 1:], ro_1d=ro[:, 2])
     for kind in ("adev", "oadev", "mdev", "tdev", "hdev", "ohdev", "totdev"):
         for name, a in inputs.items():
             for dt in ("freq", "phase"):
                 r = getattr(analysis, kind)(a, rate=100.0, data_type=dt, taus="octave")
                 out[(kind, name, dt)] = (r.tau, r.dev, r.lo, r.hi, r.edf, r.n, r.alpha)
+    out["numba_at_end"] = "numba" in sys.modules
     sys.stdout.buffer.write(pickle.dumps(out))
 """
 
@@ -104,6 +108,8 @@ def test_ahead_of_time_kernels_give_the_jit_numbers_bit_for_bit_and_analyze_impo
     aot = _cases("aot", tmp_path / "a")
     jit = _cases("jit", tmp_path / "j")
     assert aot.pop("numba_after_analyze") is False, "imunoise analyze's path called a kernel variant not built"
+    assert aot.pop("numba_at_end") is False, "a deviation called a kernel variant not built"
+    jit.pop("numba_at_end")
     assert jit.pop("numba_after_analyze") is True
     assert aot.keys() == jit.keys()
     differ = [k for k in aot if not _same(aot[k], jit[k])]
