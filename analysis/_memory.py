@@ -33,3 +33,66 @@ def empty(shape, dtype=np.float64, order: str = "C") -> np.ndarray:
     except (OSError, ValueError, AttributeError):
         return np.empty(shape, dtype=dtype, order=order)
     return np.frombuffer(buf, dtype=dtype).reshape(shape, order=order)
+
+
+MADV_POPULATE_WRITE = 23  # Linux 5.14+: fault the pages of a range in, writable (madvise(2))
+_libc = None
+
+
+def _madvise():
+    """libc's ``madvise`` through ctypes (which releases the GIL; ``mmap.madvise`` does not), or None."""
+    global _libc
+    if _libc is None:
+        try:
+            import ctypes
+            import ctypes.util
+
+            lib = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+            fn = lib.madvise
+            fn.argtypes = (ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int)
+            fn.restype = ctypes.c_int
+            _libc = fn
+        except (OSError, AttributeError):
+            _libc = False
+    return _libc or None
+
+
+class Deferred:
+    """An array like :func:`empty` gives, whose pages are faulted in by :meth:`populate`, range
+    by range, instead of all at once when it is mapped.
+
+    Why: a reader copying a file into the array waits for the kernel to zero each page first
+    (0.13 s for the 484 MB of a 12 h, 200 Hz, 6-channel recording on the benchmark machine,
+    about as long as the copy itself). A helper thread populating the ranges in the order the
+    reader fills them does the zeroing on the other core while the reader copies; where the
+    reader catches up, its copy faults the pages itself, as it would without. Falls back to a
+    pre-faulted (or plain) array where ``MADV_POPULATE_WRITE`` is not there: then
+    :meth:`populate` does nothing.
+    """
+
+    def __init__(self, shape, dtype=np.float64):
+        shape = (shape,) if np.isscalar(shape) else tuple(shape)
+        dtype = np.dtype(dtype)
+        nbytes = int(np.prod(shape)) * dtype.itemsize
+        self._fn = _madvise() if nbytes >= POPULATE_BYTES else None
+        self._addr = None
+        if self._fn is not None:
+            try:
+                buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+                self.array = np.frombuffer(buf, dtype=dtype).reshape(shape)
+                addr = self.array.__array_interface__["data"][0]
+                if self._fn(addr, mmap.PAGESIZE, MADV_POPULATE_WRITE) == 0:  # the kernel has it
+                    self._addr, self._nbytes = addr, nbytes
+                    return
+            except (OSError, ValueError):
+                pass
+        self.array = empty(shape, dtype)
+
+    def populate(self, start: int, stop: int) -> bool:
+        """Fault in the pages holding bytes ``start <= b < stop`` of the array; False if it could not."""
+        if self._addr is None:
+            return False
+        pg = mmap.PAGESIZE
+        a = max(0, start) // pg * pg
+        b = min(self._nbytes, -(-stop // pg) * pg)
+        return b <= a or self._fn(self._addr + a, b - a, MADV_POPULATE_WRITE) == 0

@@ -88,9 +88,11 @@ def read(path, *, _row_groups=None, **_) -> Recording:
             raise InputError(path, f"not numeric ({chunk.type}): {' '.join(str(e).split())[:120]}", column=name) from None
 
     want = [low[c] for c in channels] + [x for x in (tcol, tns, tempcol) if x is not None]
-    t = _memory.empty(n) if tcol is not None else None
+    tbuf = _memory.Deferred(n) if tcol is not None else None
+    t = None if tbuf is None else tbuf.array
     ns = np.empty(n, dtype=np.int64) if tns is not None else None
-    data = _memory.empty((len(channels), n + 1))[:, 1:].T  # (n, c), contiguous columns with a spare slot
+    dbuf = _memory.Deferred((len(channels), n + 1))
+    data = dbuf.array[:, 1:].T  # (n, c), contiguous columns with a spare slot
     temp = np.empty(n) if tempcol is not None else None
     dests = {low[c]: data[:, j] for j, c in enumerate(channels)}  # column name -> where its rows go
     dests.update({nm: a for nm, a in ((tcol, t), (tns, ns), (tempcol, temp)) if nm is not None})
@@ -119,11 +121,13 @@ def read(path, *, _row_groups=None, **_) -> Recording:
     # plain float64 chunks (what write() makes) go from the file straight into their destination
     # (analysis.io._parquet_plain); the rest, and any chunk it declines, through pyarrow
     direct = _Direct.open(p, pf, [nm for nm in want if nm != tns])
+    filler = _Populate(pf, groups, n, len(channels), tbuf, dbuf)
     pos = 0
     try:
         for g in groups:
             pos = _row_group(path, pf, g, pos, want, dests, convert, direct, threads)
     finally:
+        filler.stop()
         if direct is not None:
             direct.close()
     if pos != n:
@@ -144,6 +148,39 @@ def read(path, *, _row_groups=None, **_) -> Recording:
         except ValueError:
             pass
     return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
+
+
+class _Populate:
+    """Faults in the sample buffers' pages, row group by row group in the order the reader fills
+    them, on a helper thread (:class:`analysis._memory.Deferred`): the kernel zeroes pages on the
+    other core while the reader copies (``preadv`` releases the GIL, so does ``madvise`` through
+    ctypes). A reader that catches up faults its pages itself."""
+
+    def __init__(self, pf, groups, n, c, tbuf, dbuf):
+        import threading
+
+        self._halt = False
+        self._spans = []
+        pos = 0
+        for g in groups:
+            k = pf.metadata.row_group(g).num_rows
+            if tbuf is not None:
+                self._spans.append((tbuf, pos * 8, (pos + k) * 8))
+            for j in range(c):  # channel j's rows live at [j, 1 + pos ...] of the (c, n + 1) buffer
+                off = (j * (n + 1) + 1 + pos) * 8
+                self._spans.append((dbuf, off - (8 if pos == 0 else 0), off + k * 8))
+            pos += k
+        self._thread = threading.Thread(target=self._run, name="imunoise-populate", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        for buf, a, b in self._spans:
+            if self._halt or not buf.populate(a, b):
+                return
+
+    def stop(self):
+        self._halt = True
+        self._thread.join()
 
 
 class _Direct:

@@ -301,3 +301,41 @@ def test_bools_inside_containers_take_a_byte():
     # field 1: list of 2 bools (header 0x21: size 2, element type 1), then field 2: i32 7
     r = pp._Reader(bytes([0x19, 0x21, 1, 1, 0x15, 0x0E, 0]))
     assert r.struct() == {2: 7}
+
+
+def _minor_faults() -> int:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def test_deferred_buffer_pages_come_in_when_populated_not_when_written():
+    from analysis import _memory
+
+    d = _memory.Deferred((4, 1 << 21))  # 64 MiB: big enough to be mapped, not pre-faulted
+    if not d.populate(0, 0):
+        pytest.skip("no MADV_POPULATE_WRITE on this kernel (the buffer is pre-faulted instead)")
+    pages = d.array.nbytes // 4096
+    f0 = _minor_faults()
+    d.array[0] = 1.0  # a quarter of the pages, not populated: the writes fault them in
+    f1 = _minor_faults()
+    assert f1 - f0 > 0.9 * pages / 4
+    assert d.populate(d.array[0].nbytes, d.array.nbytes)  # the rest, as the reader's helper does
+    f2 = _minor_faults()
+    d.array[1:] = 2.0
+    f3 = _minor_faults()
+    assert f3 - f2 < 0.02 * pages, (f3 - f2, pages)  # already there: (almost) no faults
+    assert (d.array[0] == 1.0).all() and (d.array[1:] == 2.0).all()
+    small = _memory.Deferred(1000)  # below POPULATE_BYTES: a plain array, nothing to populate
+    assert small.array.shape == (1000,) and small.populate(0, 8000) is False
+
+
+def test_a_parquet_read_with_its_pages_populated_beside_it_reads_every_row(tmp_path):
+    from analysis import io
+    from analysis.simulate import static_recording
+
+    rec = static_recording(2000.0, 1000.0, seed=1)  # 2e6 rows: buffers big enough to be deferred
+    io.write(rec, tmp_path / "r.parquet", row_group_size=1 << 18)
+    r = io.read(tmp_path / "r.parquet")
+    np.testing.assert_array_equal(r.t, rec.t)
+    np.testing.assert_array_equal(r.data, rec.data)
