@@ -157,6 +157,9 @@ def main(argv=None) -> int:
         print(f"{'imunoise analyze  Parquet':34s} {t_pq:8.2f} {t_base / t_pq:11.1f}x")
         print(f"{'imunoise analyze  Parquet, Snappy':34s} {t_sn:8.2f} {t_base / t_sn:11.1f}x")
         print(f"{'imunoise analyze  CSV':34s} {t_csv:8.2f} {t_base / t_csv:11.1f}x")
+        pair = [b / q for b, q in zip(runs["baseline"], runs["parquet"])]  # each run's own pair: drift cancels
+        print(f"per-run ratios, baseline / Parquet of the same run: {' '.join(f'{r:.1f}' for r in pair)} "
+              f"(median {statistics.median(pair):.1f}x)")
         print(f"oadev at tau = {taus[1]:g} s, gx: allantools / ours - 1 = {agree:.1e}")
         print("\nstages of ours from Parquet (this process, warm):")
         for m, dt in stages(pq):
