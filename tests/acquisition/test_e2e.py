@@ -26,13 +26,26 @@ CASES = {
 }
 
 
+def _until_counted(rec, st, timeout=5.0):
+    # the simulator has returned once the reader took every byte off the pty; the recorder's
+    # thread may still be parsing them: wait until it has counted every frame sent (a loaded
+    # machine starved it past the fixed 0.4 s this used to be, and a frame went missing from the
+    # counts), then a moment for anything after the last frame. Frames really lost still fail.
+    def counted():
+        c = rec.status()["counters"]
+        return c["frames_ok"] >= st["sent"] and c["checksum_errors"] >= st.get("corrupted", 0)
+
+    wait_for(counted, timeout)
+    time.sleep(0.1)
+
+
 def record(sims, tmp_path, protocol, sim_kw, dev_kw, *, duration=2.0, seed=1, **faults):
     sim = sims(protocol=protocol, rate_hz=RATE, duration_s=duration, wait_for_reader=True, seed=seed, **sim_kw, **faults)
     rec = Recorder(DeviceConfig(sim.path, protocol, 115200, **dev_kw), tmp_path / "run")
     rec.start()
     sim.start()
     stats = sim.join()
-    time.sleep(0.4)  # the last bytes reach the reader
+    _until_counted(rec, stats)
     rec.stop()
     assert rec.error is None
     return rec, stats
@@ -104,7 +117,7 @@ def test_unplug_and_replug_of_a_by_id_link(sims, tmp_path, protocol):
     assert wait_for(lambda: not link.exists(), 5), "the simulator did not unplug"
     assert wait_for(lambda: rec.status()["state"] == "reconnecting", 2)
     st = sim.join()
-    time.sleep(0.4)
+    _until_counted(rec, st)
     rec.stop()
     c = rec.status()["counters"]
     assert c["disconnects"] == 1 and c["reconnects"] == 1
