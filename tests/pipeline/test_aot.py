@@ -210,3 +210,16 @@ def test_a_failed_build_leaves_no_index_and_does_not_fail_the_install(tmp_path):
     assert r.returncode == 0
     assert "ahead-of-time build failed, numba's JIT will compile them instead" in r.stderr
     assert not (pkg / "_aot.json").exists()
+
+
+def test_every_module_with_kernels_is_built():
+    from analysis import _aot_build
+
+    found = set()
+    for dirpath, _, files in os.walk(os.path.join(ROOT, "analysis")):
+        for f in files:
+            if f.endswith(".py"):
+                path = os.path.join(dirpath, f)
+                if "from analysis._jit import njit" in open(path).read():
+                    found.add(os.path.relpath(path, ROOT)[:-3].replace(os.sep, "."))
+    assert found == set(_aot_build.KERNEL_MODULES)
