@@ -88,9 +88,14 @@ class Deferred:
                 pass
         self.array = empty(shape, dtype)
 
+    @property
+    def deferred(self) -> bool:
+        """True if the pages are left to :meth:`populate` (False: pre-faulted or a plain array)."""
+        return self._addr is not None
+
     def populate(self, start: int, stop: int) -> bool:
         """Fault in the pages holding bytes ``start <= b < stop`` of the array; False if it could not."""
-        if self._addr is None:
+        if not self.deferred:
             return False
         pg = mmap.PAGESIZE
         a = max(0, start) // pg * pg

@@ -161,17 +161,24 @@ class _Populate:
 
         self._halt = False
         self._spans = []
+        tbuf = tbuf if tbuf is not None and tbuf.deferred else None  # a small one is already there
+        dbuf = dbuf if dbuf.deferred else None
         pos = 0
         for g in groups:
             k = pf.metadata.row_group(g).num_rows
             if tbuf is not None:
-                self._spans.append((tbuf, pos * 8, (pos + k) * 8))
-            for j in range(c):  # channel j's rows live at [j, 1 + pos ...] of the (c, n + 1) buffer
-                off = (j * (n + 1) + 1 + pos) * 8
-                self._spans.append((dbuf, off - (8 if pos == 0 else 0), off + k * 8))
+                sz = tbuf.array.itemsize
+                self._spans.append((tbuf, pos * sz, (pos + k) * sz))
+            if dbuf is not None:
+                sz = dbuf.array.itemsize
+                for j in range(c):  # channel j's rows live at [j, 1 + pos ...] of the (c, n + 1) buffer
+                    off = (j * (n + 1) + 1 + pos) * sz
+                    self._spans.append((dbuf, off - (sz if pos == 0 else 0), off + k * sz))
             pos += k
-        self._thread = threading.Thread(target=self._run, name="imunoise-populate", daemon=True)
-        self._thread.start()
+        self._thread = None
+        if self._spans:
+            self._thread = threading.Thread(target=self._run, name="imunoise-populate", daemon=True)
+            self._thread.start()
 
     def _run(self):
         for buf, a, b in self._spans:
@@ -180,7 +187,8 @@ class _Populate:
 
     def stop(self):
         self._halt = True
-        self._thread.join()
+        if self._thread is not None:
+            self._thread.join()
 
 
 class _Direct:

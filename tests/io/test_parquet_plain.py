@@ -330,12 +330,19 @@ def test_deferred_buffer_pages_come_in_when_populated_not_when_written():
     assert small.array.shape == (1000,) and small.populate(0, 8000) is False
 
 
-def test_a_parquet_read_with_its_pages_populated_beside_it_reads_every_row(tmp_path):
-    from analysis import io
+def test_a_parquet_read_with_its_pages_populated_beside_it_reads_every_row(tmp_path, monkeypatch):
+    from analysis import _memory, io
     from analysis.simulate import static_recording
 
-    rec = static_recording(2000.0, 1000.0, seed=1)  # 2e6 rows: buffers big enough to be deferred
+    rec = static_recording(2000.0, 1000.0, seed=1)  # 2e6 rows: the samples' buffer is deferred, t's is not
     io.write(rec, tmp_path / "r.parquet", row_group_size=1 << 18)
+    done = []
+    populate = _memory.Deferred.populate
+    monkeypatch.setattr(_memory.Deferred, "populate",
+                        lambda self, a, b: done.append(self.array.shape) or populate(self, a, b))
     r = io.read(tmp_path / "r.parquet")
+    if _memory.Deferred((4, 1 << 21)).deferred:  # the kernel has MADV_POPULATE_WRITE
+        # every row group of every channel, the small time buffer (already there) skipped
+        assert done.count((6, len(rec) + 1)) == 6 * 8 and len(done) == 6 * 8, done[:3]
     np.testing.assert_array_equal(r.t, rec.t)
     np.testing.assert_array_equal(r.data, rec.data)
