@@ -301,7 +301,7 @@ def _prefetch(n_phase: int, rate: float, options: dict):
         frac = float(options.get("max_tau_fraction", MAX_TAU_FRACTION))
     except (TypeError, ValueError):
         return None  # the Allan deviation reports it
-    if m.size < 3 or np.any(np.diff(m) <= 0):
+    if m.size < 3:
         return None
 
     def run():

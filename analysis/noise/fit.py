@@ -354,12 +354,7 @@ def fit_avar(
     tau = np.asarray(tau, dtype=float)
     s = np.asarray(avar, dtype=float)
     m = np.asarray(m, dtype=np.int64)
-    ok = np.isfinite(s) & (s > 0)
-    if ok.sum() < 3:
-        raise ValueError(
-            f"too few Allan-variance points to fit ({int(ok.sum())}); the recording is too short or constant"
-        )
-    sel = _fitted_points(m, ok, n_phase, max_tau_fraction)
+    sel = _fitted_points(m, np.isfinite(s) & (s > 0), n_phase, max_tau_fraction)
     if len(sel) < 3:
         raise ValueError(
             f"too few Allan-variance points to fit ({len(sel)}); the recording is too short or constant"
