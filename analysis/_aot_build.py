@@ -91,10 +91,9 @@ def build(out_dir: str | None = None, verbose: bool = True) -> dict:
     for m in KERNEL_MODULES:
         importlib.import_module(m)
     cc = CC("_aot", source_module=__name__)
-    cc.output_dir = out_dir
     cc.target_cpu = "host"
     exports = []
-    for modname, qual, aot, _opts in _jit.DECLARED:
+    for modname, qual, aot in _jit.DECLARED:
         if not aot or modname not in KERNEL_MODULES:
             continue
         disp = getattr(sys.modules[modname], qual)
@@ -137,7 +136,6 @@ def main(argv=None) -> int:
     except Exception as e:  # noqa: BLE001 - the JIT still serves; say why and do not fail the install
         print(f"analysis kernels: ahead-of-time build failed, numba's JIT will compile them instead: {e}",
               file=sys.stderr)
-        return 0
     return 0
 
 

@@ -42,7 +42,7 @@ INDEX = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_aot.json")
 
 _lock = threading.Lock()
 _state: dict = {}  # "tables": {(module, qualname): {key: function}}, "reason": str | None
-#: (module, qualname, aot signatures, numba options) of every kernel decorated, for the build
+#: (module, qualname, aot signatures) of every kernel decorated, for the build
 DECLARED: list = []
 #: set by the build (before it imports the kernel modules) so that they get numba dispatchers
 FORCE_JIT = False  # (tests set it too, to run the JIT in a fresh process)
@@ -197,12 +197,12 @@ def njit(fn=None, *, aot=(), **options):
 
     ``aot`` is a sequence of argument-type strings in numba's notation (``"float64[::1], int64"``,
     ``"float64[:, ::1], boolean"``; ``readonly(float64[:])`` for a read-only array); the build
-    (:mod:`analysis._aot_build`) compiles one variant per string. Returns a :class:`Kernel` when the build is usable, numba's dispatcher
-    when it is not (see the module docstring).
+    (:mod:`analysis._aot_build`) compiles one variant per string. Returns a :class:`Kernel` when
+    the build is usable, numba's dispatcher when it is not (see the module docstring).
     """
 
     def deco(f):
-        DECLARED.append((f.__module__, f.__qualname__, tuple(aot), dict(options)))
+        DECLARED.append((f.__module__, f.__qualname__, tuple(aot)))
         with _lock:
             if not FORCE_JIT:
                 _load()

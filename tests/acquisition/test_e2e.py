@@ -33,7 +33,7 @@ def _until_counted(rec, st, timeout=5.0):
     # counts), then a moment for anything after the last frame. Frames really lost still fail.
     def counted():
         c = rec.status()["counters"]
-        return c["frames_ok"] >= st["sent"] and c["checksum_errors"] >= st.get("corrupted", 0)
+        return c["frames_ok"] >= st["sent"] and c["checksum_errors"] >= st["corrupted"]
 
     wait_for(counted, timeout)
     time.sleep(0.1)
