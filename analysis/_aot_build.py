@@ -68,6 +68,26 @@ def _release_gil_flags(pc):
     pc.Flags = Flags
 
 
+def _per_kernel_fastmath(pc, fastmath: dict):
+    """numba.pycc compiles every export with the same flags, so a kernel's own ``fastmath``
+    (e.g. ``reassoc``, which lets LLVM vectorise a reduction: the lag-1 ACF sweep ran 1.4-2.4x
+    slower without it) would be dropped; compile each export with the one its decorator
+    declares, as numba's JIT does. (Kernels it calls are compiled with their own options in
+    either case.)"""
+    from numba.core.cpu import FastMathOptions
+
+    base = pc.compile_extra
+
+    def compile_extra(typingctx, targetctx, func, args, return_type, flags, locals, **kw):
+        fm = fastmath.get(func)
+        if fm:
+            flags = flags.copy()
+            flags.fastmath = FastMathOptions(fm)
+        return base(typingctx, targetctx, func, args, return_type, flags, locals, **kw)
+
+    pc.compile_extra = compile_extra
+
+
 def build(out_dir: str | None = None, verbose: bool = True) -> dict:
     """Compile the kernels; returns the index written. Raises on failure (the old build removed)."""
     out_dir = out_dir or os.path.dirname(os.path.abspath(_jit.INDEX))
@@ -93,6 +113,8 @@ def build(out_dir: str | None = None, verbose: bool = True) -> dict:
     cc = CC("_aot", source_module=__name__)
     cc.target_cpu = "host"
     exports = []
+    fastmath = {}
+    _per_kernel_fastmath(pc, fastmath)
     for modname, qual, aot in _jit.DECLARED:
         if not aot or modname not in KERNEL_MODULES:
             continue
@@ -103,6 +125,8 @@ def build(out_dir: str | None = None, verbose: bool = True) -> dict:
             sig = disp.overloads[tuple(args)].signature
             symbol = f"{modname.rsplit('.', 1)[1].lstrip('_')}__{qual}__{i}"
             cc.export(symbol, sig)(disp.py_func)
+            if disp.targetoptions.get("fastmath"):
+                fastmath[disp.py_func] = disp.targetoptions["fastmath"]
             exports.append({"symbol": symbol, "module": modname, "function": qual,
                             "key": [_jit.type_key(a) for a in args], "signature": str(sig)})
     with tempfile.TemporaryDirectory() as tmp:

@@ -223,3 +223,22 @@ def test_every_module_with_kernels_is_built():
                 if "from analysis._jit import njit" in open(path).read():
                     found.add(os.path.relpath(path, ROOT)[:-3].replace(os.sep, "."))
     assert found == set(_aot_build.KERNEL_MODULES)
+
+
+def test_a_kernel_built_ahead_of_time_keeps_its_own_fastmath():
+    """numba.pycc compiles every export with one set of flags; the build gives each its own
+    ``fastmath`` (the lag-1 ACF sweep vectorises its sums with ``reassoc``: 1.4-2.4x). Without
+    it the raw sums differ from the JIT's in the last bits, which the analysis then hides (the
+    noise identification only rounds them), so they are compared here directly."""
+    import numba
+
+    from analysis.deviation import noise_id
+
+    k = noise_id.lag1_acf_many
+    assert isinstance(k, _jit.Kernel) and k.targetoptions.get("fastmath")
+    x = np.cumsum(np.random.default_rng(3).standard_normal(200_001))
+    ms = np.array([1, 2, 4, 8, 16], dtype=np.int64)
+    aot = k.aot[tuple(map(_jit.value_key, (x, ms, 2)))](x, ms, 2)
+    assert np.array_equal(aot, k.jit(x, ms, 2))
+    strict = numba.njit(nogil=True)(k.py_func)(x, ms, 2)
+    assert not np.array_equal(aot, strict)  # the comparison above can tell the two apart
