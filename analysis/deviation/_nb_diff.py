@@ -8,6 +8,10 @@ One pass per tau costs a full read of the phase array per tau from main memory. 
 * **small m** (the whole stencil ``order * m`` fits in L2): one sweep over blocks of
   ``_BLOCK`` consecutive i; every block is used for *all* small taus while it sits in cache, so
   main memory is read about once for all of them and the loop is compute-bound (vectorised);
+* **octave runs** (m, 2m, 4m, 8m among the small taus, as ``taus="octave"`` gives): the four
+  taus share their stencil points (x[i], x[i+2m], x[i+4m], x[i+8m]), so their terms are formed
+  together from six streams instead of twelve (0.70 of the time per tau here: the fused sweep
+  is bound by its loads, not by arithmetic);
 * **large m**: the i range is cut into rows of length m, and each row into column blocks of
   ``_BLOCK``; a column block is swept down the rows, so the blocks at rows k, k+1, k+2 that term
   (k, s) needs are the ones the terms of rows k-1 and k-2 just loaded: one main-memory read per
@@ -57,6 +61,44 @@ def _sq3(x, a, b, m):
     return s
 
 
+@njit(cache=True, nogil=True, fastmath=_FM)
+def _sq2_octaves(x, a, b, m):
+    """(_sq2(x, a, b, m), _sq2(.., 2m), _sq2(.., 4m), _sq2(.., 8m)) in one pass: needs b + 16m <= len(x)."""
+    x0 = x[a:b]
+    x1 = x[a + m:b + m]
+    x2 = x[a + 2 * m:b + 2 * m]
+    x4 = x[a + 4 * m:b + 4 * m]
+    x8 = x[a + 8 * m:b + 8 * m]
+    x16 = x[a + 16 * m:b + 16 * m]
+    s1 = 0.0
+    s2 = 0.0
+    s4 = 0.0
+    s8 = 0.0
+    for i in range(b - a):
+        v0 = x0[i]
+        v2 = x2[i]
+        v4 = x4[i]
+        v8 = x8[i]
+        d1 = (v2 - x1[i]) - (x1[i] - v0)
+        d2 = (v4 - v2) - (v2 - v0)
+        d4 = (v8 - v4) - (v4 - v0)
+        d8 = (x16[i] - v8) - (v8 - v0)
+        s1 += d1 * d1
+        s2 += d2 * d2
+        s4 += d4 * d4
+        s8 += d8 * d8
+    return s1, s2, s4, s8
+
+
+@njit(cache=True, nogil=True)
+def _octave_run(ms, t):
+    """True when ms[t:t+4] is m, 2m, 4m, 8m."""
+    if t + 3 >= ms.shape[0]:
+        return False
+    m = ms[t]
+    return ms[t + 1] == 2 * m and ms[t + 2] == 4 * m and ms[t + 3] == 8 * m
+
+
 @njit(cache=True, nogil=True)
 def _sq(x, a, b, m, order):
     if order == 2:
@@ -71,11 +113,28 @@ def fused_small(x, ms, order, i0, i1, out):
     T = ms.shape[0]
     for a in range(i0, i1, _BLOCK):
         bb = min(a + _BLOCK, i1)
-        for t in range(T):
+        t = 0
+        while t < T:
             m = ms[t]
-            b = min(bb, N - order * m)
-            if b > a:
-                out[t] += _sq(x, a, b, m, order)
+            if order == 2 and _octave_run(ms, t):
+                # the four together where all reach (i + 16m < N), each alone on the rest
+                b = max(a, min(bb, N - 16 * m))
+                if b > a:
+                    s1, s2, s4, s8 = _sq2_octaves(x, a, b, m)
+                    out[t] += s1
+                    out[t + 1] += s2
+                    out[t + 2] += s4
+                    out[t + 3] += s8
+                for u in range(4):
+                    e = min(bb, N - 2 * ms[t + u])
+                    if e > b:
+                        out[t + u] += _sq2(x, b, e, ms[t + u])
+                t += 4
+            else:
+                b = min(bb, N - order * m)
+                if b > a:
+                    out[t] += _sq(x, a, b, m, order)
+                t += 1
     return 0
 
 

@@ -80,6 +80,25 @@ def test_kernel_sums_are_exact_on_integers():
     np.testing.assert_array_equal(kernels.total_sumsq(x, m), refdev.total_sumsq(x, m)[0])
 
 
+@pytest.mark.parametrize("m", [
+    2 ** np.arange(13),  # octaves: runs of four (m, 2m, 4m, 8m) formed together, then one left
+    2 ** np.arange(8),  # two runs; 16m passes the end of the data in none
+    3 * 2 ** np.arange(10),  # a run from m = 3; in the last ones 16m > N: each tau alone there
+    np.r_[1, 2, 4, 9, 18, 36, 72, 144, 600, 1200, 2400],  # a broken run, then a run 16m beyond N
+    np.r_[5, 10, 20, 40],  # a single run
+])
+def test_octave_runs_are_exact_on_integers(m, regime):
+    # taus in octaves share their stencil points and are summed together by the fused sweep;
+    # exact sums on integers catch any term counted twice, lost or cut at a block, chunk or end
+    x = np.random.default_rng(4).integers(-1000, 1000, 5003).astype(np.float64)
+    m = np.asarray(m, dtype=np.int64)
+    m = m[len(x) - 2 * m > 1]
+    for workers in (1, 3):
+        np.testing.assert_array_equal(kernels.allan_sumsq(x, m, workers=workers),
+                                      refdev.second_diff_sumsq(x, m, False)[0])
+        np.testing.assert_array_equal(kernels.total_sumsq(x, m, workers=workers), refdev.total_sumsq(x, m)[0])
+
+
 @pytest.mark.parametrize("kind", ["oadev", "mdev", "totdev", "hdev"])
 def test_two_dimensional_threads(kind, regime):
     # several channels: one thread per channel (or channels in turn), interval statistics too
