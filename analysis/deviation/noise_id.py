@@ -56,6 +56,75 @@ _BLOCK = 16384  # elements per cache block of the fused sweep (128 kB, stays in 
 
 # reassoc lets LLVM split the running sums into vector lanes (1.8x here); the sums are of
 # shifted, finite values, so the reordering costs no accuracy that matters for r1.
+# The steady-state sums read the points through shifted views (index j >= 0 known to LLVM):
+# with y[j - 1] numba's negative-index wraparound makes the loads gathers.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _moments2(y, f0, f1, f2, u0, u1, u2, q0, q1, q2, w):
+    """Add the points y[3:] to the shifted sums of orders 0..2 and the raw squares of order 3
+    (y[:3] are the three points before them)."""
+    n = y.shape[0] - 3
+    y3 = y[3:]
+    y2 = y[2:2 + n]
+    y1 = y[1:1 + n]
+    y0 = y[0:n]
+    for j in range(n):
+        v = y3[j]
+        p1 = y2[j]
+        p2 = y1[j]
+        bv = v - p1
+        bp = p1 - p2
+        cv = bv - bp
+        ev = cv - (bp - (p2 - y0[j]))
+        z0 = v - f0
+        z1 = bv - f1
+        z2 = cv - f2
+        u0 += z0
+        u1 += z1
+        u2 += z2
+        q0 += z0 * z0
+        q1 += z1 * z1
+        q2 += z2 * z2
+        w += ev * ev
+    return u0, u1, u2, q0, q1, q2, w
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _moments3(y, f0, f1, f2, f3, u0, u1, u2, u3, q0, q1, q2, q3, w):
+    """:func:`_moments2` to order 3 (and raw squares of order 4); y[:4] are the points before."""
+    n = y.shape[0] - 4
+    y4 = y[4:]
+    y3 = y[3:3 + n]
+    y2 = y[2:2 + n]
+    y1 = y[1:1 + n]
+    y0 = y[0:n]
+    for j in range(n):
+        v = y4[j]
+        p1 = y3[j]
+        p2 = y2[j]
+        p3 = y1[j]
+        bv = v - p1
+        bp = p1 - p2
+        bq = p2 - p3
+        cv = bv - bp
+        cp = bp - bq
+        ev = cv - cp
+        gv = ev - (cp - (bq - (p3 - y0[j])))
+        z0 = v - f0
+        z1 = bv - f1
+        z2 = cv - f2
+        z3 = ev - f3
+        u0 += z0
+        u1 += z1
+        u2 += z2
+        u3 += z3
+        q0 += z0 * z0
+        q1 += z1 * z1
+        q2 += z2 * z2
+        q3 += z3 * z3
+        w += gv * gv
+    return u0, u1, u2, u3, q0, q1, q2, q3, w
+
+
 @njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, aot=("float64[::1], int64[::1], int64",))
 def lag1_acf_many(x, ms, dmax):
     """Lag-1 autocorrelations of x[::m] differenced d = 0 .. dmax (2 or 3) times, for all m.
@@ -134,6 +203,21 @@ def lag1_acf_many(x, ms, dmax):
                 t += 1
                 i += m
             nloc = (b1 - i + m - 1) // m if i < b1 else 0
+            if nloc > 0 and m == 1:
+                # unit stride: the moments in a loop without a recurrence, which LLVM
+                # vectorises (each difference recomputed from the points, bit for bit what
+                # extending the previous one gives): 3x faster than the loop below
+                y = x[i - dmax - 1:i + nloc]
+                if dmax == 2:
+                    u0, u1, u2, q0, q1, q2, w = _moments2(y, f0, f1, f2, u0, u1, u2, q0, q1, q2, w)
+                else:
+                    u0, u1, u2, u3, q0, q1, q2, q3, w = _moments3(y, f0, f1, f2, f3, u0, u1, u2, u3,
+                                                                  q0, q1, q2, q3, w)
+                # (the latest raw values a, b, c, e are not needed: past the start-up every
+                # block of m = 1 comes here and reads its points from x)
+                i += nloc
+                t += nloc
+                nloc = 0
             i0 = i
             i += nloc * m
             t += nloc

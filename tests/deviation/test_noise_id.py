@@ -138,6 +138,23 @@ def test_lag1_acf_kernel(offset):
                 z = np.diff(z)
 
 
+@pytest.mark.parametrize("dmax", [2, 3])
+def test_lag1_acf_sweep_across_blocks(dmax):
+    # several cache blocks of the sweep (the unit-stride path hands its differences on from
+    # block to block), all taus in one call, each against numpy on its own decimated series
+    rng = np.random.default_rng(9)
+    n = 3 * noise_id._BLOCK + 123
+    ms = np.array([1, 2, 3, 7, 64, 1001], dtype=np.int64)
+    for x in (np.cumsum(rng.standard_normal(n)), rng.standard_normal(n) + 1e6,
+              np.cumsum(np.cumsum(rng.standard_normal(n))) * 1e-3):
+        got = noise_id.lag1_acf_many(x, ms, dmax)
+        for k, m in enumerate(ms):
+            z = x[::m] - x[0]
+            for d in range(dmax + 1):
+                np.testing.assert_allclose(got[k, d], _acf_numpy(z), rtol=1e-9, atol=1e-12, err_msg=f"m={m} d={d}")
+                z = np.diff(z)
+
+
 def test_b1_and_variance_kernels():
     allantools = pytest.importorskip("allantools")
     rng = np.random.default_rng(4)
