@@ -68,7 +68,10 @@ def _pass1(data, channel_major, L):
     return hi, lo, bad, ws, wq, ref
 
 
-@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, inline="always")
+# Not inline="always": numba inlines that into the caller's IR, where the caller's flags (no
+# fastmath) apply and the sums stay one scalar chain; as a call, LLVM still inlines it and keeps
+# its reassociation (0.7 of the column pass's time).
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
 def _window_moments(x, a, e, r):
     """sum and sum of squares of ``x[a:e] - r`` (reassociated: vectorised, memory speed)."""
     sa = 0.0
