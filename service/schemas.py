@@ -9,10 +9,21 @@ import datetime as dt
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, field_validator
+
+
+def _not_bool(v):
+    """pydantic's lax mode reads JSON true/false as 1/0 wherever a number is wanted (a run id
+    ``true`` would name run 1); a number field of a request takes numbers (or their strings) only."""
+    if isinstance(v, bool):
+        raise ValueError("expected a number, not true/false")
+    return v
+
 
 ID_MAX = 2**31 - 1  # ids are 32-bit integers on every backend
-IdIn = Annotated[int, Field(ge=1, le=ID_MAX)]
+IdIn = Annotated[int, BeforeValidator(_not_bool), Field(ge=1, le=ID_MAX)]
+IntIn = Annotated[int, BeforeValidator(_not_bool)]
+FloatIn = Annotated[float, BeforeValidator(_not_bool)]
 State = Literal["queued", "running", "done", "failed"]
 TERMS = ("Q", "N", "B", "K", "R")  # the IEEE Std 952 terms
 _NAME = Field(min_length=1, max_length=200)
@@ -42,8 +53,8 @@ class _Out(BaseModel):
 class DeviceBase(BaseModel):
     port: str = Field(min_length=1, max_length=500, description="Serial port, e.g. /dev/serial/by-id/usb-...")
     protocol: str = Field(min_length=1, max_length=40, description="csv, vectornav, xsens, mip or mavlink.")
-    baud: int = Field(115200, ge=50, le=20_000_000)
-    rate_hz: float | None = Field(None, gt=0, le=1e6, description="Expected output rate.")
+    baud: IntIn = Field(115200, ge=50, le=20_000_000)
+    rate_hz: FloatIn | None = Field(None, gt=0, le=1e6, description="Expected output rate.")
     model: str | None = Field(None, max_length=200)
     serial_number: str | None = Field(None, max_length=200)
     axes: dict[str, Any] | None = Field(None, description="Axis mapping, as the acquisition config takes it.")
@@ -59,8 +70,8 @@ class DeviceUpdate(BaseModel):
     name: str | None = Field(None, min_length=1, max_length=200)
     port: str | None = Field(None, min_length=1, max_length=500)
     protocol: str | None = Field(None, min_length=1, max_length=40)
-    baud: int | None = Field(None, ge=50, le=20_000_000)
-    rate_hz: float | None = Field(None, gt=0, le=1e6)
+    baud: IntIn | None = Field(None, ge=50, le=20_000_000)
+    rate_hz: FloatIn | None = Field(None, gt=0, le=1e6)
     model: str | None = Field(None, max_length=200)
     serial_number: str | None = Field(None, max_length=200)
     axes: dict[str, Any] | None = None
@@ -158,7 +169,7 @@ AnalysisOptions = Annotated[dict[str, Any], AfterValidator(_analysis_options)]
 # -- runs --------------------------------------------------------------------------------------
 class RunStart(BaseModel):
     device_id: IdIn
-    duration_s: float | None = Field(None, gt=0, le=14 * 86400, description="Stop after this long; none = until stopped.")
+    duration_s: FloatIn | None = Field(None, gt=0, le=14 * 86400, description="Stop after this long; none = until stopped.")
     analyse: bool = Field(False, description="Queue an analysis when the recording ends.")
     options: AnalysisOptions = Field(default_factory=dict, description="Options of that analysis.")
 
@@ -219,7 +230,7 @@ class ScheduleBase(BaseModel):
     )
     at: str | None = Field(None, pattern=r"^([01]?\d|2[0-3]):[0-5]\d$", description="Shorthand: every day at HH:MM.")
     timezone: str | None = Field(None, max_length=64, description="IANA time zone; default the service's.")
-    duration_s: float = Field(gt=0, le=14 * 86400, description="How long to record.")
+    duration_s: FloatIn = Field(gt=0, le=14 * 86400, description="How long to record.")
     analyse: bool = True
     enabled: bool = True
     options: AnalysisOptions = Field(default_factory=dict, description="Options of the analysis.")
@@ -234,7 +245,7 @@ class ScheduleUpdate(BaseModel):
     cron: str | None = Field(None, max_length=100)
     at: str | None = Field(None, pattern=r"^([01]?\d|2[0-3]):[0-5]\d$")
     timezone: str | None = Field(None, max_length=64)
-    duration_s: float | None = Field(None, gt=0, le=14 * 86400)
+    duration_s: FloatIn | None = Field(None, gt=0, le=14 * 86400)
     analyse: bool | None = None
     enabled: bool | None = None
     options: AnalysisOptions | None = None
@@ -271,7 +282,7 @@ class ScheduleOut(_Out):
 
 class BaselineSet(BaseModel):
     analysis_id: IdIn
-    thresholds: dict[str, float] = Field(
+    thresholds: dict[str, FloatIn] = Field(
         default_factory=dict,
         description="Largest accepted relative change per term (Q, N, B, K, R) or 'default'; e.g. {'N': 0.1}.",
     )

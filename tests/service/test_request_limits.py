@@ -28,6 +28,25 @@ def test_non_finite_numbers_are_422_not_500(srv, c, method, path, body, where):
     assert "finite" in detail or "must be" in detail or "should be" in detail, detail
 
 
+@pytest.mark.parametrize("method, path, body, where", [
+    ("POST", "/api/v1/analyses", '{"run_id": true}', "run_id"),
+    ("POST", "/api/v1/runs", '{"device_id": true}', "device_id"),
+    ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": true}', "duration_s"),
+    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "baud": true}', "baud"),
+    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "rate_hz": false}', "rate_hz"),
+    ("PATCH", "/api/v1/devices/1", '{"baud": false}', "baud"),
+    ("POST", "/api/v1/schedules", '{"name": "n", "device_id": true, "at": "22:00", "duration_s": 60}', "device_id"),
+    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": true}', "analysis_id"),
+    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": 1, "thresholds": {"N": true}}', "N"),
+])
+def test_true_or_false_is_not_a_number(srv, c, method, path, body, where):
+    """pydantic's lax mode reads true as 1: {"run_id": true} analysed run 1. A number field refuses it."""
+    r = c.request(method, path, content=body, headers={**srv.auth, **JSON})
+    assert r.status_code == 422, (r.status_code, r.text[:300])
+    detail = r.json()["detail"]
+    assert where in detail and "not true/false" in detail, detail
+
+
 def test_the_same_baseline_set_at_once_is_no_500(srv, c, csv_small):
     """Two PUTs of a device's first baseline at the same moment: both found no baseline and both
     inserted one, and the loser of the unique device_id was a 500 IntegrityError. Now the later
