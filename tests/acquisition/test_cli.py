@@ -198,6 +198,13 @@ def test_user_errors_are_one_line(tmp_path, capsys, monkeypatch):
     rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", tmp_path / "r",
                   "--axes", "gx=-ax")
     assert rc == 2 and "maps a gyro channel" in err
+    # an empty delimiter is refused, not replaced by the default; a csv option of another protocol too
+    rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", tmp_path / "e",
+                  "--csv-delimiter", "", "--duration", "0.5")  # (without the check it records that long)
+    assert rc == 2 and "empty delimiter" in err and not (tmp_path / "e").exists()
+    rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "mip", "--run-dir", tmp_path / "e",
+                  "--csv-delimiter", ";")
+    assert rc == 2 and "apply to --protocol csv only" in err
     # the same run directory twice at once
     from acquisition import DeviceConfig, Recorder
 
