@@ -117,7 +117,8 @@ def fit(
         (Sec. 3.1.5). The calibration recording is brought to the reference temperature with it too.
         ``"lut"`` needs ``thermal``.
     reference_temperature : float, optional
-        ``T_ref`` (degC); default the mean temperature of ``recording`` if it has one, else of
+        ``T_ref`` (degC) of the thermal terms, so only with ``thermal`` (ValueError without it, or
+        when not finite); default the mean temperature of ``recording`` if it has one, else of
         ``thermal``.
     gravity : float
         Local gravity, m/s^2 (default standard gravity 9.80665).
@@ -148,6 +149,17 @@ def fit(
             "with unknown poses only the non-orthogonality ('triangular') of M_a is observable; "
             f"got misalignment={misalignment!r} (give the poses for 'full' or 'skew')"
         )
+    if reference_temperature is not None:
+        try:
+            t_given = float(reference_temperature)
+        except (TypeError, ValueError):
+            t_given = float("nan")
+        if not np.isfinite(t_given):
+            raise ValueError("the reference temperature (reference_temperature, --reference-temperature) must be a "
+                             f"finite number of degC, got {reference_temperature!r}")
+        if thermal is None:  # it is the T_ref of the thermal terms: with no thermal run there are none
+            raise ValueError("a reference temperature (reference_temperature, --reference-temperature) needs a "
+                             "thermal run (thermal, --thermal): without one no temperature terms are fitted")
     sensor_block(recording, "accel")
     sensor_block(recording, "gyro")
     notes: list[str] = []

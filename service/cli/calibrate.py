@@ -65,7 +65,8 @@ def register(sub) -> None:
     f.add_argument("--thermal-format", default=None, help="format of the thermal run (default: detected)")
     f.add_argument("--temperature-degree", type=int, default=1, metavar="D", help="polynomial degree (default 1: the seed's T dT)")
     f.add_argument("--reference-temperature", type=float, default=None, metavar="DEGC",
-                   help="reference temperature (default: mean of the calibration recording, else of the thermal run)")
+                   help="reference temperature of the thermal terms, with --thermal (default: mean of the calibration "
+                        "recording, else of the thermal run)")
     f.add_argument("--lut-step", type=float, default=1.0, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
     f.add_argument("--temperature-model", choices=("polynomial", "lut"), default=None,
                    help="temperature model the calibration uses, stored in CAL.json (both are fitted and kept): "

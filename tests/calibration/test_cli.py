@@ -68,9 +68,17 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=120)
 
 
-@pytest.mark.parametrize("case", ["missing", "never_static", "bad_cal", "zero_gravity"])
+@pytest.mark.parametrize("case", ["missing", "never_static", "bad_cal", "zero_gravity", "nan_reference",
+                                  "reference_without_thermal"])
 def test_errors_are_one_line(tmp_path, case):
-    if case == "missing":
+    if case in ("nan_reference", "reference_without_thermal"):  # not a T_ref of nan, nor one quietly unused
+        main(["calibrate", "simulate", str(tmp_path / "d.csv"), "--protocol", "tumble"])
+        (tmp_path / "t.csv").write_text((tmp_path / "d.csv").read_text())
+        extra = ["--thermal", str(tmp_path / "t.csv")] if case == "nan_reference" else []
+        r = _cli("calibrate", "fit", str(tmp_path / "d.csv"), "--json", str(tmp_path / "c.json"),
+                 "--reference-temperature", "nan" if extra else "25", *extra)
+        assert ("finite number of degC" if extra else "needs a thermal run") in r.stderr, r.stderr
+    elif case == "missing":
         r = _cli("calibrate", "fit", str(tmp_path / "nope.csv"), "--json", str(tmp_path / "c.json"))
     elif case == "zero_gravity":  # not quietly the standard gravity
         main(["calibrate", "simulate", str(tmp_path / "d.csv"), "--protocol", "tumble"])
