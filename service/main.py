@@ -88,6 +88,10 @@ async def lifespan(app: FastAPI):
     db.upgrade()
     for d in (settings.runs_dir, settings.reports_dir, settings.tmp_dir):
         d.mkdir(parents=True, exist_ok=True)
+    from service import uploads
+
+    if n := uploads.sweep_stale(settings.tmp_dir):
+        log.info("removed %d upload(s) left unfinished by an earlier crash (%s)", n, settings.tmp_dir)
     runtime.start()
     log.info("imunoise %s on %s, jobs: %s", __version__, db.dialect(), "redis" if settings.broker_url else "embedded")
     try:

@@ -141,6 +141,32 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
     return up
 
 
+#: a ``.part`` file not written for this long belongs to no live upload (each chunk received
+#: touches it): the service that received it was killed, or the machine went down
+STALE_PART_S = 24 * 3600
+
+
+def sweep_stale(tmp_dir: Path, max_age_s: float = STALE_PART_S) -> int:
+    """Remove the ``.part`` files of uploads cut off by a crash (untouched for ``max_age_s``);
+    returns how many. Fresh ones are left: another worker of the service may be receiving them."""
+    import time
+
+    removed = 0
+    cutoff = time.time() - max_age_s
+    try:
+        entries = list(os.scandir(tmp_dir))
+    except OSError:
+        return 0
+    for e in entries:
+        try:
+            if e.name.endswith(".part") and e.is_file(follow_symlinks=False) and e.stat().st_mtime < cutoff:
+                os.unlink(e.path)
+                removed += 1
+        except OSError:  # gone meanwhile, or not ours to remove: leave it
+            pass
+    return removed
+
+
 def discard(up: Upload) -> None:
     if up.path is not None:
         try:
