@@ -15,9 +15,12 @@ these kernels go further:
   serial run to the last bit of the phase whatever the thread count;
 * the output is written as ``(channels, N + 1)`` so every channel's phase is one contiguous row.
 
-All kernels are ``nogil`` and called from a thread pool (see ``kernels.py``); none uses
-``fastmath``, which would license the compiler to drop the finiteness test and to undo the
-compensation.
+All kernels are ``nogil`` and called from a thread pool (see ``kernels.py``). None but
+``_block_sum`` uses ``fastmath``, which would license the compiler to drop the finiteness test
+and to undo the compensation; ``_block_sum``, the plain sum inside a block, takes ``reassoc``
+alone (its lanes become vector lanes: 2x for the mean's pass; no ``nnan``/``ninf``, so a NaN or
+an infinity still makes the block sum non-finite), and the error-free accumulation of the block
+sums (``_two_sum``, ``_dd_add``) keeps strict IEEE semantics.
 """
 
 from __future__ import annotations
@@ -45,9 +48,10 @@ def _dd_add(hi, lo, q):
     return _two_sum(s, lo + e)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath={"reassoc"})
 def _block_sum(y, a, b, sh):
-    """sum_{a <= r < b} (y[r] - sh) in eight interleaved lanes (memory speed, unlike one chain)."""
+    """sum_{a <= r < b} (y[r] - sh) in eight interleaved lanes, reassociated into vector lanes
+    (memory speed, unlike one chain)."""
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
