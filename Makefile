@@ -4,10 +4,11 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 AOT_STAMP := $(VENV)/.kernels-built
+PYC_STAMP := $(VENV)/.bytecode
 
 .PHONY: install browser run test test-fast bench checks clean
 
-install: $(STAMP) $(AOT_STAMP)
+install: $(STAMP) $(AOT_STAMP) $(PYC_STAMP)
 
 # Re-installs only when pyproject.toml changes; `make install` is otherwise a no-op.
 $(STAMP): pyproject.toml
@@ -25,6 +26,14 @@ AOT_SRC := analysis/noise/_kernels.py analysis/deviation/_nb_phase.py analysis/d
 $(AOT_STAMP): $(STAMP) $(AOT_SRC)
 	$(BIN)/python -m analysis._aot_build
 	@touch $(AOT_STAMP)
+
+# The packages' bytecode, compiled once: where PYTHONDONTWRITEBYTECODE is set (this project's
+# machines set it) Python never caches it, and every fresh `imunoise` compiled some 45 modules
+# from source again (0.1 s of a 1.1 s analysis). Recompiled when a source changes.
+PY_SRC := $(shell find analysis service acquisition -name '*.py' -not -path '*/__pycache__/*')
+$(PYC_STAMP): $(STAMP) $(PY_SRC)
+	$(BIN)/python -m compileall -q -j 0 analysis service acquisition
+	@touch $(PYC_STAMP)
 
 # Debian's chromium + chromium-driver for the dashboard tests (no-op when present).
 browser:

@@ -242,3 +242,31 @@ def test_a_kernel_built_ahead_of_time_keeps_its_own_fastmath():
     assert np.array_equal(aot, k.jit(x, ms, 2))
     strict = numba.njit(nogil=True)(k.py_func)(x, ms, 2)
     assert not np.array_equal(aot, strict)  # the comparison above can tell the two apart
+
+
+def test_make_install_compiled_the_bytecode_python_will_use():
+    """Where PYTHONDONTWRITEBYTECODE is set Python caches no bytecode, and every fresh `imunoise`
+    compiled its modules from source again (0.1 s of an analysis); `make install` compiles them
+    (Makefile, PYC_STAMP). Each pyc must match its source as the import system checks it: the
+    source's mtime and size in the header."""
+    import importlib.util
+    import struct
+    from pathlib import Path
+
+    stale = []
+    for pkg in ("analysis", "service", "acquisition"):
+        for src in sorted(Path(ROOT, pkg).rglob("*.py")):
+            if "__pycache__" in src.parts:
+                continue
+            pyc = Path(importlib.util.cache_from_source(str(src)))
+            st = src.stat()
+            try:
+                head = pyc.read_bytes()[:16]
+            except OSError:
+                stale.append(f"{src.relative_to(ROOT)}: no bytecode")
+                continue
+            flags, mtime, size = struct.unpack("<III", head[4:16])
+            if head[:4] != importlib.util.MAGIC_NUMBER or flags != 0 or mtime != int(st.st_mtime) & 0xFFFFFFFF \
+                    or size != st.st_size & 0xFFFFFFFF:
+                stale.append(f"{src.relative_to(ROOT)}: bytecode out of date")
+    assert not stale, f"run `make install` ({len(stale)}): " + "; ".join(stale[:5])
