@@ -29,10 +29,11 @@ $(AOT_STAMP): $(STAMP) $(AOT_SRC)
 
 # The packages' bytecode, compiled once: where PYTHONDONTWRITEBYTECODE is set (this project's
 # machines set it) Python never caches it, and every fresh `imunoise` compiled some 45 modules
-# from source again (0.1 s of a 1.1 s analysis). Recompiled when a source changes.
+# from source again (0.1 s of a 1.1 s analysis). Recompiled when a source changes; timestamp
+# checks always (SOURCE_DATE_EPOCH would otherwise make compileall write checked-hash files).
 PY_SRC := $(shell find analysis service acquisition -name '*.py' -not -path '*/__pycache__/*')
 $(PYC_STAMP): $(STAMP) $(PY_SRC)
-	$(BIN)/python -m compileall -q -j 0 analysis service acquisition
+	$(BIN)/python -m compileall -q -j 0 --invalidation-mode timestamp analysis service acquisition
 	@touch $(PYC_STAMP)
 
 # Debian's chromium + chromium-driver for the dashboard tests (no-op when present).

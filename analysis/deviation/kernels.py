@@ -233,10 +233,19 @@ def _check_finite(bad: int) -> None:
 # sums of squares
 
 
+def _factors(m) -> np.ndarray:
+    """``m`` as the kernels take it: int64, contiguous, strictly increasing and >= 1 (the sweeps
+    size their index ranges from the first factor and group octave runs by position)."""
+    m = np.ascontiguousarray(m, dtype=np.int64)
+    if m.ndim != 1 or (m.size and (m[0] < 1 or np.any(m[1:] <= m[:-1]))):
+        raise ValueError("averaging factors must be a 1-D, strictly increasing sequence of integers >= 1")
+    return m
+
+
 def _diff_sumsq(x: np.ndarray, m: np.ndarray, order: int, workers: int | None) -> np.ndarray:
     """S_order(m) = sum_i (Delta_m^order x)[i]^2 over all overlapping i (see ``_nb_diff``)."""
     N = x.shape[0]
-    m = np.ascontiguousarray(m, dtype=np.int64)
+    m = _factors(m)
     out = np.zeros(m.shape[0])
     small = order * m <= _FUSE_SPAN
     w = _nworkers(N, workers)
@@ -275,7 +284,7 @@ def hadamard_sumsq(x: np.ndarray, m: np.ndarray, overlapping: bool = True, worke
 
 
 def _nonoverlapping(x, m, order, workers):
-    m = np.ascontiguousarray(m, dtype=np.int64)
+    m = _factors(m)
     w = _nworkers(x.shape[0], workers)
     parts = [np.zeros(m.size) for _ in range(w)]
     _run(_nb_diff.nonoverlapping, [(x, m, order, k, w, parts[k]) for k in range(w)])
@@ -285,7 +294,7 @@ def _nonoverlapping(x, m, order, workers):
 def modified_sumsq(x: np.ndarray, m: np.ndarray, workers: int | None = None) -> np.ndarray:
     """sum_j (sum_{i=j}^{j+m-1} x[i+2m] - 2x[i+m] + x[i])^2 over N - 3m + 1 terms (SP 1065 eq. 14)."""
     N = x.shape[0]
-    m = np.ascontiguousarray(m, dtype=np.int64)
+    m = _factors(m)
     out = np.zeros(m.size)
     small = 3 * m <= _FUSE_SPAN
     w = _nworkers(N, workers)
@@ -310,7 +319,7 @@ def total_sumsq(x: np.ndarray, m: np.ndarray, workers: int | None = None) -> np.
     terms, the rest are read through the reflection (``_nb_diff.total_edges``).
     """
     N = x.shape[0]
-    m = np.ascontiguousarray(m, dtype=np.int64)
+    m = _factors(m)
     out = np.zeros(m.size)
     inner = N - 2 * m > 0
     if inner.any():

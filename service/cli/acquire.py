@@ -63,11 +63,12 @@ def _single_spec(args):
         axes[k] = v
     units = {k: v for k, v in (("gyro", args.gyro_unit), ("accel", args.accel_unit)) if v}
     options = {}
-    # `is not None`: an empty --csv-delimiter "" is the user's word too (the parser refuses it)
-    if args.csv_fields or args.csv_delimiter is not None or args.time_unit:
+    # `is not None`: an empty --csv-fields "" or --csv-delimiter "" is the user's word too (the
+    # parser refuses it), not a request for the default
+    if args.csv_fields is not None or args.csv_delimiter is not None or args.time_unit:
         if args.protocol != "csv":
             raise ValueError("--csv-fields/--csv-delimiter/--time-unit apply to --protocol csv only")
-        if args.csv_fields:
+        if args.csv_fields is not None:
             options["fields"] = args.csv_fields
         if args.csv_delimiter is not None:
             options["delimiter"] = args.csv_delimiter

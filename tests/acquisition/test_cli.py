@@ -202,6 +202,9 @@ def test_user_errors_are_one_line(tmp_path, capsys, monkeypatch):
     rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", tmp_path / "e",
                   "--csv-delimiter", "", "--duration", "0.5")  # (without the check it records that long)
     assert rc == 2 and "empty delimiter" in err and not (tmp_path / "e").exists()
+    rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", tmp_path / "e",
+                  "--csv-fields", "", "--duration", "0.5")
+    assert rc == 2 and "fields" in err and not (tmp_path / "e").exists(), err
     rc, err = cli(capsys, "acquire", "--port", "/dev/null", "--protocol", "mip", "--run-dir", tmp_path / "e",
                   "--csv-delimiter", ";")
     assert rc == 2 and "apply to --protocol csv only" in err

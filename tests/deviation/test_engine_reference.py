@@ -80,11 +80,20 @@ def test_kernel_sums_are_exact_on_integers():
     np.testing.assert_array_equal(kernels.total_sumsq(x, m), refdev.total_sumsq(x, m)[0])
 
 
+def test_kernels_refuse_factors_out_of_order():
+    # the sweeps size their index ranges from the first factor: unsorted factors summed too few terms
+    x = np.cumsum(np.random.default_rng(1).standard_normal(1000))
+    for bad in ([4, 1], [2, 2], [0, 1], [[1, 2]]):
+        for f in (kernels.allan_sumsq, kernels.hadamard_sumsq, kernels.modified_sumsq, kernels.total_sumsq):
+            with pytest.raises(ValueError, match="strictly increasing"):
+                f(x, np.array(bad))
+
+
 @pytest.mark.parametrize("m", [
-    2 ** np.arange(13),  # octaves: runs of four (m, 2m, 4m, 8m) formed together, then one left
+    2 ** np.arange(13),  # octaves 1..2048 (4096 leaves one term): three runs of four (m, 2m, 4m, 8m)
     2 ** np.arange(8),  # two runs; 16m passes the end of the data in none
-    3 * 2 ** np.arange(10),  # a run from m = 3; in the last ones 16m > N: each tau alone there
-    np.r_[1, 2, 4, 9, 18, 36, 72, 144, 600, 1200, 2400],  # a broken run, then a run 16m beyond N
+    3 * 2 ** np.arange(10),  # runs from m = 3 and 48; in the last 16m > N: each tau alone there
+    np.r_[1, 2, 4, 9, 18, 36, 72, 144, 600, 1200, 2400],  # broken at 9, a run 9..72, then taus alone
     np.r_[5, 10, 20, 40],  # a single run
 ])
 def test_octave_runs_are_exact_on_integers(m, regime):
