@@ -22,7 +22,8 @@ $(STAMP): pyproject.toml
 # build says why and leaves numba's JIT to compile them, as without it.
 AOT_SRC := analysis/noise/_kernels.py analysis/deviation/_nb_phase.py analysis/deviation/_nb_diff.py \
            analysis/deviation/_nb_mdev.py analysis/deviation/noise_id.py analysis/noise/_covkernel.py \
-           analysis/noise/_fitkernels.py analysis/noise/covariance.py analysis/_jit.py analysis/_aot_build.py
+           analysis/noise/_fitkernels.py analysis/io/_kernels.py analysis/noise/covariance.py analysis/_jit.py \
+           analysis/_aot_build.py
 $(AOT_STAMP): $(STAMP) $(AOT_SRC)
 	$(BIN)/python -m analysis._aot_build
 	@touch $(AOT_STAMP)

@@ -35,6 +35,7 @@ KERNEL_MODULES = (
     "analysis.deviation.noise_id",
     "analysis.noise._covkernel",
     "analysis.noise._fitkernels",
+    "analysis.io._kernels",
 )
 #: what the compiled code depends on besides the kernel modules: constants numba freezes into
 #: it (the covariance tables), the key scheme and this build

@@ -315,6 +315,41 @@ def test_time_check_across_blocks(tmp_path):
         io.read(tmp_path / "b.npy")
 
 
+@pytest.mark.parametrize("faults", [
+    {}, {5: np.nan}, {5: -1.0}, {(1 << 18): np.inf}, {(1 << 18): -1.0}, {(1 << 18) + 1: -np.inf},
+    {7: -1.0, 9: np.nan}, {7: np.nan, 9: -1.0}, {300_000: np.nan, 299_999: -1.0}, {0: np.nan}, {0: -5.0},
+])
+def test_time_check_kernel_and_numpy_give_the_same_first_fault(faults):
+    """Readers' float64 time columns go through one kernel pass (analysis.io._kernels), other
+    arrays (integer ns, strided) through numpy in blocks; both name the first fault in order."""
+    from analysis.io._common import check_time
+
+    n = (1 << 18) + 50_000
+    t = np.arange(n) / FS
+    for i, v in faults.items():
+        t[i] = v
+    msgs = []
+    for arr in (t, np.repeat(t, 2)[::2]):  # contiguous (the kernel), strided (numpy)
+        try:
+            check_time("f.npy", arr)
+            msgs.append(None)
+        except InputError as e:
+            msgs.append(str(e))
+    assert msgs[0] == msgs[1], msgs
+    want = None  # the reference: the first sample that is not finite or below the one before
+    for i in sorted(set(faults) | {k + 1 for k in faults}):
+        if not np.isfinite(t[i]):
+            want = (i, "not a finite number")
+            break
+        if i > 0 and t[i] < t[i - 1]:
+            want = (i, "goes backwards")
+            break
+    if want is None:
+        assert msgs[0] is None, msgs
+    else:
+        assert f"sample {want[0]})" in msgs[0] and want[1] in msgs[0], (want, msgs)
+
+
 def test_text_variants(tmp_path):
     p = tmp_path / "crlf.csv"
     p.write_bytes(b"\xef\xbb\xbft,gx,gy,gz,ax,ay,az\r\n0,1,2,3,4,5,6\r\n0.01,1,2,3,4,5,6\r\n")
