@@ -11,40 +11,39 @@ from tests.service.conftest import wait_analysis
 JSON = {"Content-Type": "application/json"}
 
 
-@pytest.mark.parametrize("method, path, body, where", [
-    ("POST", "/api/v1/devices", '{"name": "nan-dev", "port": "/dev/null", "protocol": "csv", "rate_hz": NaN}', "rate_hz"),
-    ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": Infinity}', "duration_s"),
-    ("POST", "/api/v1/analyses", '{"run_id": 1, "options": {"taus": [1, 1e999]}}', "taus"),
-    ("POST", "/api/v1/schedules", '{"name": "n", "device_id": 1, "at": "22:00", "duration_s": -Infinity}', "duration_s"),
-    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": 1, "thresholds": {"N": NaN}}', "N"),
+# Numbers JSON has no name for: Python's JSON parser takes NaN, Infinity and 1e999 (inf); the 422
+# that refused them echoed them back in its error list, which strict JSON cannot hold (a 500
+# 'internal error: ValueError'). And true/false where a number is wanted: pydantic's lax mode
+# read {"run_id": true} as run 1.
+NON_FINITE = ("finite", "must be", "should be")
+NOT_BOOL = ("not true/false",)
+
+
+@pytest.mark.parametrize("method, path, body, where, says", [
+    ("POST", "/api/v1/devices", '{"name": "nan-dev", "port": "/dev/null", "protocol": "csv", "rate_hz": NaN}', "rate_hz",
+     NON_FINITE),
+    ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": Infinity}', "duration_s", NON_FINITE),
+    ("POST", "/api/v1/analyses", '{"run_id": 1, "options": {"taus": [1, 1e999]}}', "taus", NON_FINITE),
+    ("POST", "/api/v1/schedules", '{"name": "n", "device_id": 1, "at": "22:00", "duration_s": -Infinity}', "duration_s",
+     NON_FINITE),
+    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": 1, "thresholds": {"N": NaN}}', "N", NON_FINITE),
+    ("POST", "/api/v1/analyses", '{"run_id": true}', "run_id", NOT_BOOL),
+    ("POST", "/api/v1/runs", '{"device_id": true}', "device_id", NOT_BOOL),
+    ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": true}', "duration_s", NOT_BOOL),
+    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "baud": true}', "baud", NOT_BOOL),
+    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "rate_hz": false}', "rate_hz",
+     NOT_BOOL),
+    ("PATCH", "/api/v1/devices/1", '{"baud": false}', "baud", NOT_BOOL),
+    ("POST", "/api/v1/schedules", '{"name": "n", "device_id": true, "at": "22:00", "duration_s": 60}', "device_id",
+     NOT_BOOL),
+    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": true}', "analysis_id", NOT_BOOL),
+    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": 1, "thresholds": {"N": true}}', "N", NOT_BOOL),
 ])
-def test_non_finite_numbers_are_422_not_500(srv, c, method, path, body, where):
-    """Python's JSON parser takes NaN, Infinity and 1e999 (inf); the 422 that refuses them echoed
-    them back in its error list, which strict JSON cannot hold: a 500 'internal error: ValueError'."""
+def test_numbers_that_are_no_numbers_are_422_not_500(srv, c, method, path, body, where, says):
     r = c.request(method, path, content=body, headers={**srv.auth, **JSON})
     assert r.status_code == 422, (r.status_code, r.text[:300])
     detail = r.json()["detail"]
-    assert where in detail, detail
-    assert "finite" in detail or "must be" in detail or "should be" in detail, detail
-
-
-@pytest.mark.parametrize("method, path, body, where", [
-    ("POST", "/api/v1/analyses", '{"run_id": true}', "run_id"),
-    ("POST", "/api/v1/runs", '{"device_id": true}', "device_id"),
-    ("POST", "/api/v1/runs", '{"device_id": 1, "duration_s": true}', "duration_s"),
-    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "baud": true}', "baud"),
-    ("POST", "/api/v1/devices", '{"name": "b", "port": "/dev/null", "protocol": "csv", "rate_hz": false}', "rate_hz"),
-    ("PATCH", "/api/v1/devices/1", '{"baud": false}', "baud"),
-    ("POST", "/api/v1/schedules", '{"name": "n", "device_id": true, "at": "22:00", "duration_s": 60}', "device_id"),
-    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": true}', "analysis_id"),
-    ("PUT", "/api/v1/devices/1/baseline", '{"analysis_id": 1, "thresholds": {"N": true}}', "N"),
-])
-def test_true_or_false_is_not_a_number(srv, c, method, path, body, where):
-    """pydantic's lax mode reads true as 1: {"run_id": true} analysed run 1. A number field refuses it."""
-    r = c.request(method, path, content=body, headers={**srv.auth, **JSON})
-    assert r.status_code == 422, (r.status_code, r.text[:300])
-    detail = r.json()["detail"]
-    assert where in detail and "not true/false" in detail, detail
+    assert where in detail and any(w in detail for w in says), detail
 
 
 def test_the_same_baseline_set_at_once_is_no_500(srv, c, csv_small):
