@@ -27,6 +27,28 @@ SUBCOMMANDS = {
 }
 
 
+def distinct_outputs(inputs: dict, outputs: dict) -> None:
+    """ValueError when an output file (``{"--json": path, ...}``, None or "-" skipped) is one of
+    the inputs or another output: writing it would replace the recording, the analysis or the
+    other file without a word. Paths are compared as the files they name (links and relative
+    spellings included)."""
+    def key(p):
+        try:
+            st = os.stat(p)
+            return ("file", st.st_dev, st.st_ino)
+        except OSError:  # not there yet: compare the absolute path
+            return ("path", os.path.realpath(p))
+
+    seen = {key(p): name for name, p in inputs.items() if p}
+    for name, p in outputs.items():
+        if not p or p == "-":
+            continue
+        k = key(p)
+        if k in seen:
+            raise ValueError(f"{name} {p} is also {seen[k]}: writing it would overwrite that; give another file")
+        seen[k] = f"{name} {p}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     from analysis import __version__
 

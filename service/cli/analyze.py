@@ -151,9 +151,13 @@ def run(args) -> int:
     from analysis.errors import InputError
     from analysis.pipeline import analyze_path
 
+    from service.cli import distinct_outputs
+
     read_options = _reader_options(args)  # a bad -O fails before any work
     if not os.path.exists(args.file):
         raise InputError(args.file, "no such file or directory")
+    distinct_outputs({"the recording": args.file, "--calibration": args.calibration},
+                     {"--json": args.json, "--html": args.html})
     if args.topic:  # --topic is the option of this format's reader that chooses the stream
         from analysis.io import detect
 

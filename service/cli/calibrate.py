@@ -144,7 +144,9 @@ def run_detect(args) -> int:
     import json
 
     from analysis.calibration import detect_static
+    from service.cli import distinct_outputs
 
+    distinct_outputs({"the recording": args.data}, {"--json": args.json, "--plot": args.plot})
     rec = _read(args.data, args.format)
     det = detect_static(rec, **_det_kwargs(args))
     print(f"{len(det.static)} rests, {len(det.constant_rate)} constant-rate segments, {len(det.rejected)} rejected "
@@ -187,7 +189,10 @@ class _Progress:
 
 def run_fit(args) -> int:
     from analysis import calibration
+    from service.cli import distinct_outputs
 
+    distinct_outputs({"the recording": args.data, "--poses": args.poses, "--rotations": args.rotations,
+                      "--thermal": args.thermal}, {"--json": args.json, "--plot": args.plot})
     rec = _read(args.data, args.format)
     poses, match = (None, "auto")
     if args.poses:
@@ -278,6 +283,9 @@ def run_apply(args) -> int:
     from analysis import calibration
     from analysis.io import write
 
+    from service.cli import distinct_outputs
+
+    distinct_outputs({"the recording": args.data, "the calibration": args.cal}, {"--output": args.output})
     cal = calibration.load(args.cal)
     rec = _read(args.data, args.format)
     with warnings.catch_warnings(record=True) as caught:

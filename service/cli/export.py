@@ -43,6 +43,9 @@ def run(args) -> int:
     from analysis._files import atomic_write, read_json
     from analysis.export import export
 
+    from service.cli import distinct_outputs
+
+    distinct_outputs({"the analysis": args.analysis}, {"--output": args.output})
     result = read_json(args.analysis, "analysis (the output of `imunoise analyze --json`)")
     text = export(
         result,
