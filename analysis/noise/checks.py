@@ -134,11 +134,12 @@ def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
     if gaps.size:
         lengths = t[gaps + 1] - t[gaps]
         k = int(np.argmax(lengths))
+        missing = float(lengths.sum() / med - gaps.size)  # a gap of j intervals lacks j - 1 samples
         checks.append(Check("gaps", "warning",
                             f"{gaps.size} gap(s) in the timestamps, longest {lengths[k]:.6g} s at t = {_fmt_t(t[gaps[k]])} "
-                            f"({lengths.sum() / med:.0f} samples missing in all); the recording is split at gaps",
+                            f"({missing:.0f} samples missing in all); the recording is split at gaps",
                             data={"count": int(gaps.size), "longest_s": float(lengths[k]),
-                                  "missing_samples": float(lengths.sum() / med - gaps.size)}))
+                                  "missing_samples": missing}))
     return rate, np.array(sorted(breaks), dtype=np.int64), drop
 
 

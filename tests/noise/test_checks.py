@@ -57,6 +57,9 @@ def test_gap_splits_and_longest_stretch_is_analysed():
     p = checks.prepare(Recording(t, rec.data, rec.channels))
     gap = [c for c in p.checks if c.code == "gaps"][0]
     assert gap.severity == "warning" and "5.01 s" in gap.message and gap.data["count"] == 1
+    # 5 s at RATE: 5 * RATE samples are missing, and the message says as many as the data
+    assert gap.data["missing_samples"] == pytest.approx(5.0 * RATE)
+    assert f"({5.0 * RATE:.0f} samples missing in all)" in gap.message, gap.message
     assert p.stretch == (20_000, 60_000)
     st = [c for c in p.checks if c.code == "stretch"][0]
     assert "20000 to 59999" in st.message
