@@ -166,6 +166,7 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
          accel_unit: str | None = None, g0: float = G0, delimiter: str | None = None, header: bool = True,
          skip_rows: int = 0, rate_hz: float | None = None, progress=None, **_) -> Recording:
     """Read a generic CSV file (see the module docstring for the options)."""
+    _check_numbers(path, g0=g0, rate_hz=rate_hz, skip_rows=skip_rows)
     p = _common.check_file(path)
     data = _common.check_text(p, "a CSV text file")
     try:
@@ -201,6 +202,10 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
             if not hits:
                 raise InputError(path, f"no column {v!r} (for {k}); found {', '.join(raw_names)}")
             chosen[k] = hits[0]
+    twice = sorted({nm for nm in chosen.values() if list(chosen.values()).count(nm) > 1})
+    if twice:  # one file column read as two quantities (gy a copy of gx, without a word)
+        both = ", ".join(f"{'/'.join(k for k, v in chosen.items() if v == nm)} <- {nm!r}" for nm in twice)
+        raise InputError(path, f"the column map reads one file column as two: {both}")
     inferred = {}
     if not cmap or "t" not in cmap or not any(c in cmap for c in CHANNELS):
         for nm, raw in zip(names, raw_names):
@@ -215,6 +220,9 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
     if "t" not in chosen and rate_hz is None:
         raise InputError(path, f"no time column among {', '.join(raw_names)}; give one in the column map "
                                f"(t=NAME) or the sample rate (rate_hz)")
+    if "t" in chosen and rate_hz is not None:  # it would be ignored: the timestamps give the rate
+        raise InputError(path, f"rate_hz is for a file without a time column; this one has {chosen['t']!r} "
+                               "(drop rate_hz, or map the columns without t)")
     # units
     units = {}
     for kind, opt, table in (("gyro", gyro_unit, GYRO_UNITS), ("accel", accel_unit, ACCEL_UNITS),
@@ -300,6 +308,24 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
     if inferred:
         meta["inferred"] = inferred
     return _common.recording(path, NAME, t, d, channels, arrays.get("temp"), **meta)
+
+
+def _check_numbers(path, *, g0, rate_hz, skip_rows) -> None:
+    """The numeric options, before the file is read: a g0 of 0 made every accelerometer sample 0."""
+    def num(v):
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            return None
+        return x if np.isfinite(x) and not isinstance(v, bool) else None
+
+    g = num(g0)
+    if g is None or g <= 0:
+        raise InputError(path, f"g0 must be a positive number of m/s^2 (standard gravity 9.80665), not {g0!r}")
+    if rate_hz is not None and ((r := num(rate_hz)) is None or r <= 0):
+        raise InputError(path, f"rate_hz must be a positive number of samples per second, not {rate_hz!r}")
+    if isinstance(skip_rows, bool) or not isinstance(skip_rows, (int, np.integer)) or skip_rows < 0:
+        raise InputError(path, f"skip_rows must be a whole number of lines >= 0, not {skip_rows!r}")
 
 
 def _accel_factor(unit: str, g0: float) -> float:

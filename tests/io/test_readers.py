@@ -438,3 +438,21 @@ def test_rundir_segments_option(tmp_path):
             _segments(tmp_path, bad)
     with pytest.raises(InputError, match="option segments is empty"):
         _segments(tmp_path, [])
+
+
+@pytest.mark.parametrize("opts, says", [
+    ({"accel_unit": "g", "g0": 0}, "g0 must be a positive number"),  # every accel sample was 0
+    ({"accel_unit": "g", "g0": -9.8}, "g0 must be a positive number"),
+    ({"g0": float("nan")}, "g0 wants a finite number"),  # (the readers' common option check)
+    ({"columns": "t=time,gx=gyro_x,gy=gyro_x"}, "reads one file column as two: gx/gy <- 'gyro_x'"),
+    ({"rate_hz": -5}, "rate_hz must be a positive number"),
+    ({"rate_hz": 100}, "rate_hz is for a file without a time column"),  # it was ignored
+    ({"skip_rows": -1}, "skip_rows must be a whole number"),
+])
+def test_generic_csv_numeric_and_column_options_are_checked(tmp_path, opts, says):
+    p = tmp_path / "semi.csv"
+    rows = "\n".join(f"{k / 100},0.001,0.002,0.003,0.01,0.02,1.0" for k in range(200))
+    p.write_text("time,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z\n" + rows + "\n")
+    assert io.read(p, format="generic-csv", accel_unit="g").data[0, 5] == pytest.approx(9.80665)
+    with pytest.raises(InputError, match=says):
+        io.read(p, format="generic-csv", **opts)
