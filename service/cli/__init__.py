@@ -27,6 +27,24 @@ SUBCOMMANDS = {
 }
 
 
+class NotANumber(argparse.ArgumentTypeError, ValueError):
+    """argparse prints its message for the option; elsewhere it is the ValueError of a bad number."""
+
+
+def finite_float(text: str) -> float:
+    """argparse type of every number option: a float that is finite (``nan`` and ``inf`` parse as
+    floats, and went on to fill a simulated file with NaN or to an internal error)."""
+    import math
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise NotANumber(f"{text!r} is not a number") from None
+    if not math.isfinite(x):
+        raise NotANumber(f"{text!r} is not a finite number")
+    return x
+
+
 def distinct_outputs(inputs: dict, outputs: dict) -> None:
     """ValueError when an output file (``{"--json": path, ...}``, None or "-" skipped) is one of
     the inputs or another output: writing it would replace the recording, the analysis or the
@@ -86,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
             raise
         from analysis.errors import ImunoiseError
 
-        kind = "error" if isinstance(e, (ImunoiseError, ValueError, OSError)) else "internal error"
+        kind = "error" if isinstance(e, (ImunoiseError, ValueError, OSError, MemoryError)) else "internal error"
         msg = " ".join(str(e).split()) or type(e).__name__
+        if isinstance(e, MemoryError):  # a request too large for this machine (a week at 1 MHz, ...)
+            msg = f"not enough memory for what was asked ({msg}); ask for less"
         print(f"imunoise: {kind}: {msg}", file=sys.stderr)
         return 2 if kind == "error" else 1
 

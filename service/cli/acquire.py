@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import sys
 
+from service.cli import finite_float
+
 PROTOCOL_NAMES = ("csv", "vectornav", "xsens", "mip", "mavlink")
 
 
@@ -28,9 +30,9 @@ def register(sub) -> None:
     p.add_argument("--protocol", choices=PROTOCOL_NAMES, help="frame format the device sends")
     p.add_argument("--baud", type=int, default=115200, metavar="B", help="line speed (default 115200)")
     p.add_argument("--run-dir", metavar="DIR", help="run directory (created; an existing run is continued)")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until signalled)")
+    p.add_argument("--duration", type=finite_float, metavar="S", help="stop after S seconds (default: until signalled)")
     p.add_argument("--config", metavar="devices.toml", help="several devices, one run directory each")
-    p.add_argument("--rate", type=float, metavar="HZ", help="the device's output rate (default: estimated)")
+    p.add_argument("--rate", type=finite_float, metavar="HZ", help="the device's output rate (default: estimated)")
     p.add_argument("--name", default="", help="device name for the manifest")
     p.add_argument("--model", default="", help="device model for the manifest")
     p.add_argument("--serial-number", default="", dest="serial_number", help="device serial number for the manifest")
@@ -42,7 +44,7 @@ def register(sub) -> None:
     p.add_argument("--csv-delimiter", metavar="C", help="csv separator (default ','; 'whitespace')")
     p.add_argument("--time-unit", choices=("s", "ms", "us", "ns"), help="unit of the csv time column")
     p.add_argument("--vn-checksum", choices=("auto", "xor", "crc16"), help="VectorNav checksum (default auto)")
-    p.add_argument("--status-every", type=float, default=10.0, metavar="S",
+    p.add_argument("--status-every", type=finite_float, default=10.0, metavar="S",
                    help="print a status line every S seconds on stderr (0: never; default 10)")
     p.set_defaults(run=run)
 

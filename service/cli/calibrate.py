@@ -18,18 +18,20 @@ from __future__ import annotations
 
 import sys
 
+from service.cli import finite_float
+
 PROTOCOLS = ("hand", "tumble", "ferraris", "turntable")
 
 
 def _detect_args(p) -> None:
     g = p.add_argument_group("rest detection")
-    g.add_argument("--window", type=float, default=0.5, metavar="S", help="variance window, s (default 0.5)")
-    g.add_argument("--threshold", type=float, default=None, metavar="K",
+    g.add_argument("--window", type=finite_float, default=0.5, metavar="S", help="variance window, s (default 0.5)")
+    g.add_argument("--threshold", type=finite_float, default=None, metavar="K",
                    help="window variance / rest noise variance above which the IMU moves (default from chi-square, ~3)")
-    g.add_argument("--min-static", type=float, default=0.5, metavar="S", help="shortest rest kept, s (default 0.5)")
-    g.add_argument("--max-rest-rate", type=float, default=0.1, metavar="RAD_S",
+    g.add_argument("--min-static", type=finite_float, default=0.5, metavar="S", help="shortest rest kept, s (default 0.5)")
+    g.add_argument("--max-rest-rate", type=finite_float, default=0.1, metavar="RAD_S",
                    help="steady intervals turning faster are constant-rate segments, rad/s (default 0.1)")
-    g.add_argument("--gravity", type=float, default=None, metavar="M_S2", help="local gravity, m/s^2 (default 9.80665)")
+    g.add_argument("--gravity", type=finite_float, default=None, metavar="M_S2", help="local gravity, m/s^2 (default 9.80665)")
     p.add_argument("--format", default=None, help="input format (default: detected)")
 
 
@@ -64,10 +66,10 @@ def register(sub) -> None:
     f.add_argument("--thermal", metavar="FILE", help="thermal run (at rest, with temperature) for the temperature terms")
     f.add_argument("--thermal-format", default=None, help="format of the thermal run (default: detected)")
     f.add_argument("--temperature-degree", type=int, default=1, metavar="D", help="polynomial degree (default 1: the seed's T dT)")
-    f.add_argument("--reference-temperature", type=float, default=None, metavar="DEGC",
+    f.add_argument("--reference-temperature", type=finite_float, default=None, metavar="DEGC",
                    help="reference temperature of the thermal terms, with --thermal (default: mean of the calibration "
                         "recording, else of the thermal run)")
-    f.add_argument("--lut-step", type=float, default=1.0, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
+    f.add_argument("--lut-step", type=finite_float, default=1.0, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
     f.add_argument("--temperature-model", choices=("polynomial", "lut"), default=None,
                    help="temperature model the calibration uses, stored in CAL.json (both are fitted and kept): "
                         "polynomial (default) or the seed's lookup table (needs --thermal)")
@@ -100,27 +102,27 @@ def register(sub) -> None:
     m.add_argument("--protocol", choices=PROTOCOLS, default="hand",
                    help="hand: rests by hand; tumble: six faces twice; ferraris: imucal's protocol; turntable: spins at known rates")
     m.add_argument("--poses", type=int, default=18, help="rests for --protocol hand (default 18)")
-    m.add_argument("--rest", type=float, default=3.0, metavar="S", help="length of each rest, s (default 3)")
-    m.add_argument("--move", type=float, default=2.0, metavar="S",
+    m.add_argument("--rest", type=finite_float, default=3.0, metavar="S", help="length of each rest, s (default 3)")
+    m.add_argument("--move", type=finite_float, default=2.0, metavar="S",
                    help="length of each motion between rests, s (default 2; shorter is faster: a move by A rad "
                         "peaks at about 1.9 A / S rad/s, 3 rad/s for a half turn in 2 s)")
-    m.add_argument("--turn", type=float, default=4.0, metavar="S",
+    m.add_argument("--turn", type=finite_float, default=4.0, metavar="S",
                    help="length of each 360-degree turn of --protocol ferraris, s (default 4)")
-    m.add_argument("--spin", type=float, default=10.0, metavar="S",
+    m.add_argument("--spin", type=finite_float, default=10.0, metavar="S",
                    help="length of each spin of --protocol turntable, s (default 10, ramps of 1 s included)")
-    m.add_argument("--spin-rate", type=float, default=1.0, metavar="RAD_S",
+    m.add_argument("--spin-rate", type=finite_float, default=1.0, metavar="RAD_S",
                    help="turntable rate, rad/s (default 1)")
-    m.add_argument("--rate", type=float, default=100.0, help="sample rate, Hz (default 100)")
+    m.add_argument("--rate", type=finite_float, default=100.0, help="sample rate, Hz (default 100)")
     m.add_argument("--preset", default="bmi088", help="IMU preset of analysis.simulate (default bmi088)")
-    m.add_argument("--terms-scale", type=float, default=1.0, metavar="K",
+    m.add_argument("--terms-scale", type=finite_float, default=1.0, metavar="K",
                    help="multiply the preset's deterministic terms (bias, scale, misalignment, g-sensitivity, "
                         "temperature coefficients) by K (default 1; 0: noise only)")
-    m.add_argument("--gyro-range", type=float, default=None, metavar="RAD_S",
+    m.add_argument("--gyro-range", type=finite_float, default=None, metavar="RAD_S",
                    help="gyro full scale, rad/s: readings beyond it are clipped (default: the preset's, none)")
-    m.add_argument("--accel-range", type=float, default=None, metavar="M_S2",
+    m.add_argument("--accel-range", type=finite_float, default=None, metavar="M_S2",
                    help="accelerometer full scale, m/s^2 (default: the preset's, none)")
     m.add_argument("--seed", type=int, default=1)
-    m.add_argument("--temperature", nargs=2, type=float, default=None, metavar=("START", "END"),
+    m.add_argument("--temperature", nargs=2, type=finite_float, default=None, metavar=("START", "END"),
                    help="temperature ramp over the recording, degC (a thermal run is a --protocol tumble with a ramp "
                         "and long rests, e.g. --rest 40)")
     m.set_defaults(run=run_simulate)

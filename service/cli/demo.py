@@ -19,6 +19,8 @@ import sys
 import threading
 import time
 
+from service.cli import finite_float
+
 DEVICE_NAME = "simulated-imu"
 
 
@@ -26,9 +28,9 @@ def register(sub) -> None:
     p = sub.add_parser("demo", help="start the service with a simulated IMU, a recorded run and its report (`make run`)")
     p.add_argument("--host", default=None, help="bind address (default IMUNOISE_HOST or 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="port (default IMUNOISE_PORT or 8000)")
-    p.add_argument("--minutes", type=float, default=10.0, help="simulated minutes of static recording (default 10)")
-    p.add_argument("--rate", type=float, default=200.0, help="simulated IMU rate in Hz (default 200)")
-    p.add_argument("--speed", type=float, default=30.0, help="how much faster than real time the IMU streams (default 30)")
+    p.add_argument("--minutes", type=finite_float, default=10.0, help="simulated minutes of static recording (default 10)")
+    p.add_argument("--rate", type=finite_float, default=200.0, help="simulated IMU rate in Hz (default 200)")
+    p.add_argument("--speed", type=finite_float, default=30.0, help="how much faster than real time the IMU streams (default 30)")
     p.add_argument("--exit", action="store_true", help="stop once the demonstration analysis has finished (for tests)")
     p.set_defaults(run=run)
 

@@ -7,6 +7,8 @@ JSON (``analysis.export``). Every file says in its first lines what was done to 
 
 from __future__ import annotations
 
+from service.cli import finite_float
+
 FORMAT_NAMES = ("kalibr", "openvins", "vins", "orbslam3", "basalt", "px4", "ardupilot", "matlab", "ros", "json")
 
 
@@ -22,9 +24,9 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", metavar="OUT", help="write here (default: standard output)")
     p.add_argument("--combine", choices=("max", "mean", "rms", "axis"), default="max",
                    help="three axes to one number: max (default), mean, rms; axis = one per axis (basalt, matlab, ros, json)")
-    p.add_argument("--inflate", type=float, default=1.0, metavar="K",
+    p.add_argument("--inflate", type=finite_float, default=1.0, metavar="K",
                    help="multiply every noise standard deviation by K (default 1; stated in the file)")
-    p.add_argument("--rate", type=float, metavar="HZ",
+    p.add_argument("--rate", type=finite_float, metavar="HZ",
                    help="IMU rate the format discretises with (default: the recording's), or the filter rate "
                         "for px4 (default 100) and ardupilot (default 83.33)")
     p.add_argument("--missing", choices=("slope", "bound", "error"), default="slope",

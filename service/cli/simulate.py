@@ -22,6 +22,8 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
+from service.cli import finite_float
+
 TERMS = "QNBKR"
 _TERM_HELP = {
     "gyro": {"Q": "rad", "N": "rad/s/sqrt(Hz)", "B": "rad/s", "K": "rad/s^2/sqrt(Hz)", "R": "rad/s^2"},
@@ -54,8 +56,8 @@ def register(sub) -> None:
                "(see imunoise calibrate simulate --help).",
     )
     p.add_argument("out", nargs="?", metavar="OUT", help="output file (or directory for --format euroc)")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="length, s (default 3600)")
-    p.add_argument("--rate", type=float, default=200.0, metavar="HZ", help="sample rate, Hz (default 200)")
+    p.add_argument("--duration", type=finite_float, default=None, metavar="S", help="length, s (default 3600)")
+    p.add_argument("--rate", type=finite_float, default=200.0, metavar="HZ", help="sample rate, Hz (default 200)")
     p.add_argument("--format", default=None, metavar="F",
                    help="csv, parquet, npy, npz, euroc, generic-csv (default: from OUT's extension)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: a random one, kept in the truth)")
@@ -64,18 +66,18 @@ def register(sub) -> None:
                         "white (default bmi088)")
     for sensor in ("gyro", "accel"):
         for t in TERMS:
-            p.add_argument(f"--{sensor}-{t}", type=float, default=None, metavar="X", dest=f"{sensor}_{t}",
+            p.add_argument(f"--{sensor}-{t}", type=finite_float, default=None, metavar="X", dest=f"{sensor}_{t}",
                            help=f"{sensor} {t} on all three axes, {_TERM_HELP[sensor][t]}")
     p.add_argument("--set", action="append", default=[], metavar="CH.T=X",
                    help="one channel's term, e.g. --set gz.B=1e-5 (SI; repeatable)")
     p.add_argument("--noise-only", action="store_true",
                    help="no deterministic errors (bias, scale, misalignment, g-sensitivity, temperature)")
     p.add_argument("--gravity-axis", default="z", help="sensor axis pointing up: x, y, z, -x, -y, -z (default z)")
-    p.add_argument("--temperature", type=float, default=None, metavar="C",
+    p.add_argument("--temperature", type=finite_float, default=None, metavar="C",
                    help="constant sensor temperature, degC (adds a temp column)")
     p.add_argument("--warmup", default=None, metavar="START,END,TAU",
                    help="exponential warm-up of the temperature: degC, degC, s (adds a temp column)")
-    p.add_argument("--earth-rate", type=float, default=None, metavar="LAT",
+    p.add_argument("--earth-rate", type=finite_float, default=None, metavar="LAT",
                    help="add the Earth's rotation at this latitude, deg")
     # The --serial options belong to acquisition.simserial; importing it (and the acquisition package)
     # costs ~30 ms, which every other subcommand would pay at parser build time. They are added
@@ -161,7 +163,7 @@ def _model(args):
 def _temperature(args):
     if args.warmup:
         try:
-            start, end, tau = (float(x) for x in args.warmup.split(","))
+            start, end, tau = (finite_float(x) for x in args.warmup.split(","))
         except ValueError:
             raise ValueError(f"--warmup: expected START,END,TAU (degC, degC, s), got {args.warmup!r}") from None
         if tau <= 0:

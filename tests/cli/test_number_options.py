@@ -1,0 +1,39 @@
+"""Number options of every subcommand are finite: ``nan`` and ``inf`` parse as floats and filled a
+simulated file with NaN or ended in an internal error. argparse names the option, exit 2."""
+
+from __future__ import annotations
+
+import pytest
+
+from service.cli import main
+
+
+@pytest.mark.parametrize("args, option", [
+    (["simulate", "{d}/s.csv", "--temperature", "nan"], "--temperature"),
+    (["simulate", "{d}/s.csv", "--earth-rate", "nan"], "--earth-rate"),
+    (["simulate", "{d}/s.csv", "--duration", "inf"], "--duration"),
+    (["simulate", "{d}/s.csv", "--rate=-inf"], "--rate"),
+    (["simulate", "{d}/s.csv", "--gyro-N", "nan"], "--gyro-N"),
+    (["simulate", "{d}/s.csv", "--warmup", "nan,2,3"], "--warmup"),
+    (["calibrate", "simulate", "{d}/c.csv", "--temperature", "nan", "20"], "--temperature"),
+    (["calibrate", "simulate", "{d}/c.csv", "--temperature", "20", "inf"], "--temperature"),
+    (["export", "{d}/a.json", "-f", "kalibr", "--inflate", "nan"], "--inflate"),
+    (["acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", "{d}/r", "--duration", "nan"], "--duration"),
+    (["acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", "{d}/r", "--status-every", "nan"],
+     "--status-every"),
+])
+def test_nan_and_inf_are_refused_naming_the_option(tmp_path, capsys, args, option):
+    with pytest.raises(SystemExit) as e:  # argparse's exit for a bad option value
+        main([a.format(d=tmp_path) for a in args])
+        raise SystemExit(2)  # (--warmup is parsed after argparse: main returns 2 instead)
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert option in err and ("finite" in err or "expected START,END,TAU" in err), err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_a_request_too_large_for_memory_is_one_line(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path / "s.csv"), "--duration", "1e12", "--rate", "200"]) == 2
+    err = capsys.readouterr().err.splitlines()  # a progress line, then the error
+    assert [ln for ln in err if "error" in ln] == [err[-1]] and err[-1].startswith("imunoise: error: not enough memory"), err
+    assert not any("Traceback" in ln for ln in err)
