@@ -77,7 +77,11 @@ def test_errors_are_one_line(tmp_path, case):
         extra = ["--thermal", str(tmp_path / "t.csv")] if case == "nan_reference" else []
         r = _cli("calibrate", "fit", str(tmp_path / "d.csv"), "--json", str(tmp_path / "c.json"),
                  "--reference-temperature", "nan" if extra else "25", *extra)
-        assert ("finite number of degC" if extra else "needs a thermal run") in r.stderr, r.stderr
+        if extra:  # refused by argparse, naming the option (the fit refuses it too: test_fit_api_refuses_...)
+            assert r.returncode == 2 and "--reference-temperature: 'nan' is not a finite number" in r.stderr, r.stderr
+            assert "Traceback" not in r.stderr and not (tmp_path / "c.json").exists()
+            return
+        assert "needs a thermal run" in r.stderr, r.stderr
     elif case == "missing":
         r = _cli("calibrate", "fit", str(tmp_path / "nope.csv"), "--json", str(tmp_path / "c.json"))
     elif case == "zero_gravity":  # not quietly the standard gravity
@@ -98,3 +102,11 @@ def test_errors_are_one_line(tmp_path, case):
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("imunoise:")]
     assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "c.json").exists()
+
+
+def test_fit_api_refuses_a_reference_temperature_that_is_not_finite(tmp_path):
+    main(["calibrate", "simulate", str(tmp_path / "d.csv"), "--protocol", "tumble"])
+    rec = read(tmp_path / "d.csv")
+    for bad in (float("nan"), float("inf"), "warm"):
+        with pytest.raises(ValueError, match="finite number of degC"):
+            C.fit(rec, thermal=rec, reference_temperature=bad)
