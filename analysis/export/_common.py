@@ -29,12 +29,16 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import re
 from dataclasses import dataclass, field
 
 from analysis.errors import ImunoiseError
 from analysis.noise.model import TERMS, si_unit
 
 SCHEMA_PREFIX = "imunoise.analysis/"
+#: a ROS graph resource name (wiki.ros.org/Names): optional leading / or ~, then segments that
+#: start with a letter and hold letters, digits and underscores
+_ROS_NAME = re.compile(r"^[/~]?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
 SENSOR_CHANNELS = {"gyro": ("gx", "gy", "gz"), "accel": ("ax", "ay", "az")}
 COMBINE = ("max", "mean", "rms", "axis")
 MISSING = ("slope", "bound", "error")
@@ -186,6 +190,10 @@ class Context:
                 raise ExportError(f"rate must be a number in Hz, not {rate!r}") from None
             if not (math.isfinite(rate) and rate > 0):
                 raise ExportError(f"rate must be a positive number in Hz, not {rate!r}")
+        if topic is not None and not (isinstance(topic, str) and _ROS_NAME.match(topic)):
+            # written into YAML: "a b: c" broke the file, "#x" read as null, "" became /imu0
+            raise ExportError(f"topic must be a ROS topic name such as /imu0 (letters, digits, _ and /), "
+                              f"not {topic!r}")
         self.result = result
         self.fmt = fmt
         self.combine = combine

@@ -244,3 +244,17 @@ def test_bound_prefers_the_fits_own_upper_limit():
     assert "95 % upper limit" in text
     with pytest.raises(ExportError, match="missing=bound"):
         export(res, "kalibr")
+
+
+@pytest.mark.parametrize("topic", ["a b: c", "#x", "", "/imu 0", "1imu", "/imu0/", 5])
+def test_a_topic_that_is_no_ros_name_is_refused(result, topic):
+    # written into YAML unquoted (kalibr): "a b: c" broke the file, "#x" read as null, "" was /imu0
+    for fmt in ("kalibr", "openvins", "vins"):
+        with pytest.raises(ExportError, match="ROS topic name"):
+            export(result, fmt, topic=topic)
+
+
+@pytest.mark.parametrize("topic", ["/imu0", "imu/data_raw", "~imu", "/cam0/imu_1"])
+def test_a_ros_topic_reads_back_from_every_format(result, topic):
+    assert yaml.safe_load(export(result, "kalibr", topic=topic))["rostopic"] == topic
+    assert f'"{topic}"' in export(result, "openvins", topic=topic) and f'"{topic}"' in export(result, "vins", topic=topic)
