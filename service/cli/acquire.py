@@ -102,6 +102,9 @@ def run(args) -> int:
     from acquisition import Recorder, load_config
     from analysis.errors import ImunoiseError
 
+    if args.status_every < 0:  # (a negative one printed a line every 0.2 s)
+        raise ValueError(f"--status-every must be >= 0 s (0: never), not {args.status_every:g}")
+
     if args.config:
         if args.port or args.run_dir:
             raise ValueError("give either --config or --port/--protocol/--run-dir, not both")

@@ -153,6 +153,9 @@ def run(args) -> int:
 
     from service.cli import distinct_outputs
 
+    for flag, v in (("--json", args.json), ("--html", args.html), ("--format", args.format)):
+        if v is not None and not v.strip():  # an empty value was skipped as if not given
+            raise ValueError(f"{flag} needs a value ({'a format name' if flag == '--format' else 'a file name'}), not {v!r}")
     read_options = _reader_options(args)  # a bad -O fails before any work
     if not os.path.exists(args.file):
         raise InputError(args.file, "no such file or directory")

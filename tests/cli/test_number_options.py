@@ -37,3 +37,17 @@ def test_a_request_too_large_for_memory_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()  # a progress line, then the error
     assert [ln for ln in err if "error" in ln] == [err[-1]] and err[-1].startswith("imunoise: error: not enough memory"), err
     assert not any("Traceback" in ln for ln in err)
+
+
+@pytest.mark.parametrize("args, says", [
+    (["acquire", "--port", "/dev/null", "--protocol", "csv", "--run-dir", "{d}/r", "--status-every=-1", "--duration", "1"],
+     "--status-every must be >= 0"),
+    (["analyze", "{d}/none.csv", "--json", ""], "--json needs a value"),
+    (["analyze", "{d}/none.csv", "--html", " "], "--html needs a value"),
+    (["analyze", "{d}/none.csv", "--format", ""], "--format needs a value"),
+])
+def test_empty_or_negative_values_are_refused_not_skipped(tmp_path, capsys, args, says):
+    assert main([a.format(d=tmp_path) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("imunoise: error: ") and says in err, err
+    assert not list(tmp_path.iterdir())
