@@ -425,25 +425,13 @@ class SimSerial:
 
 
 # -- command line -----------------------------------------------------------------------------------
-def _finite(text: str) -> float:
-    """argparse type: a finite float (``nan`` and ``inf`` parse as floats)."""
-    import argparse
-    import math
-
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
-    return x
-
-
 def _add(parser, *flags, **kw):
     if any(f in parser._option_string_actions for f in flags):
         return
     if kw.get("type") is float:
-        kw["type"] = _finite
+        from analysis._args import finite_float
+
+        kw["type"] = finite_float
     parser.add_argument(*flags, **kw)
 
 

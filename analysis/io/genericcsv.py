@@ -311,20 +311,14 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
 
 
 def _check_numbers(path, *, g0, rate_hz, skip_rows) -> None:
-    """The numeric options, before the file is read: a g0 of 0 made every accelerometer sample 0."""
-    def num(v):
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            return None
-        return x if np.isfinite(x) and not isinstance(v, bool) else None
-
-    g = num(g0)
-    if g is None or g <= 0:
+    """The ranges of the numeric options, before the file is read (their kinds, finite floats and
+    whole numbers, are :func:`analysis.io.check_options`'s): a g0 of 0 made every accelerometer
+    sample 0."""
+    if not g0 > 0:
         raise InputError(path, f"g0 must be a positive number of m/s^2 (standard gravity 9.80665), not {g0!r}")
-    if rate_hz is not None and ((r := num(rate_hz)) is None or r <= 0):
+    if rate_hz is not None and not rate_hz > 0:
         raise InputError(path, f"rate_hz must be a positive number of samples per second, not {rate_hz!r}")
-    if isinstance(skip_rows, bool) or not isinstance(skip_rows, (int, np.integer)) or skip_rows < 0:
+    if skip_rows < 0:
         raise InputError(path, f"skip_rows must be a whole number of lines >= 0, not {skip_rows!r}")
 
 

@@ -13,6 +13,8 @@ import importlib
 import os
 import sys
 
+from analysis._args import NotANumber, finite_float  # noqa: F401 - the subcommands' number type
+
 #: subcommand name -> module under service.cli
 SUBCOMMANDS = {
     "analyze": "analyze",
@@ -25,24 +27,6 @@ SUBCOMMANDS = {
     "token": "token",
     "demo": "demo",
 }
-
-
-class NotANumber(argparse.ArgumentTypeError, ValueError):
-    """argparse prints its message for the option; elsewhere it is the ValueError of a bad number."""
-
-
-def finite_float(text: str) -> float:
-    """argparse type of every number option: a float that is finite (``nan`` and ``inf`` parse as
-    floats, and went on to fill a simulated file with NaN or to an internal error)."""
-    import math
-
-    try:
-        x = float(text)
-    except ValueError:
-        raise NotANumber(f"{text!r} is not a number") from None
-    if not math.isfinite(x):
-        raise NotANumber(f"{text!r} is not a finite number")
-    return x
 
 
 def distinct_outputs(inputs: dict, outputs: dict) -> None:
