@@ -160,36 +160,20 @@ def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: st
     t = np.asarray(t)
     if t.size == 0:
         return
-    if t.dtype == np.float64 and t.ndim == 1 and t.flags.c_contiguous:  # what readers make: one kernel pass
-        from analysis.io._kernels import first_time_fault
+    from analysis.io._kernels import first_time_fault
 
-        i, kind = first_time_fault(t)
-        if kind == 1:
-            raise InputError(path, "time is not a finite number", **_where(int(i), first_line, column))
-        if kind == 2:
-            raise InputError(
-                path,
-                f"time goes backwards ({t[i].item()!r} after {t[i - 1].item()!r}); timestamps must not decrease",
-                **_where(int(i), first_line, column),
-            )
-        return
-    step = 1 << 18  # blocks that stay in cache: no full-length temporaries
-    floating = t.dtype.kind == "f"
-    for a in range(0, t.size, step):  # the first fault in order, as the kernel finds it
-        blk = t[a:a + step + 1]
-        nf = ~np.isfinite(blk) if floating else None
-        i_nf = a + int(np.argmax(nf)) if nf is not None and nf.any() else None
-        back = blk[1:] < blk[:-1]
-        i_back = a + int(np.argmax(back)) + 1 if back.any() else None
-        if i_nf is not None and (i_back is None or i_nf <= i_back):
-            raise InputError(path, "time is not a finite number", **_where(i_nf, first_line, column))
-        if i_back is not None:
-            i = i_back
-            raise InputError(
-                path,
-                f"time goes backwards ({t[i].item()!r} after {t[i - 1].item()!r}); timestamps must not decrease",
-                **_where(i, first_line, column),
-            )
+    # one kernel pass, on float64 or int64 (integer nanoseconds) as the kernel is built; other
+    # layouts and dtypes (a strided column, float32) are copied into one of those exactly
+    want = np.float64 if t.dtype.kind == "f" else np.int64
+    i, kind = first_time_fault(np.ascontiguousarray(t, dtype=want))
+    if kind == 1:
+        raise InputError(path, "time is not a finite number", **_where(int(i), first_line, column))
+    if kind == 2:
+        raise InputError(
+            path,
+            f"time goes backwards ({t[i].item()!r} after {t[i - 1].item()!r}); timestamps must not decrease",
+            **_where(int(i), first_line, column),
+        )
 
 
 def _where(i: int, first_line: int | None, column: str) -> dict:

@@ -320,8 +320,8 @@ def test_time_check_across_blocks(tmp_path):
     {7: -1.0, 9: np.nan}, {7: np.nan, 9: -1.0}, {300_000: np.nan, 299_999: -1.0}, {0: np.nan}, {0: -5.0},
 ])
 def test_time_check_kernel_and_numpy_give_the_same_first_fault(faults):
-    """Readers' float64 time columns go through one kernel pass (analysis.io._kernels), other
-    arrays (integer ns, strided) through numpy in blocks; both name the first fault in order."""
+    """One kernel pass (analysis.io._kernels) names the first fault in order, on a contiguous
+    column and on a strided one (copied for it) alike, and as a reference loop finds it."""
     from analysis.io._common import check_time
 
     n = (1 << 18) + 50_000
