@@ -262,14 +262,17 @@ def bench_size_six(n: int, kinds, six_rows: list) -> None:
         # let the process own (and the VM back) enough memory first: the first touch of fresh
         # pages costs up to ~3 s per GB here, which would burden whichever variant runs first
         np.ones(2 * y6.size + 2 * 6)
-        reps = 1 if big else 3
+        reps = 2 if big else 3
         _, t6 = _timed(lambda: f(y6, rate=RATE, data_type="freq", taus=taus), reps)
         _, t1 = _timed(lambda: [f(c, rate=RATE, data_type="freq", taus=taus) for c in cols], reps)
         _, tv = _timed(lambda: [f(y6[:, c], rate=RATE, data_type="freq", taus=taus) for c in range(6)], reps)
-        r6 = {"n": n, "kind": kind, "six_2d_s": t6, "six_1d_s": t1, "six_views_s": tv}
+        del y6, cols
+        # the 2-D call's peak extra memory, fresh process: one phase row per thread, reused
+        mem = run_child(kind, n, slow, False, 6, "memory")
+        mem_x = mem["extra_bytes"] / mem["input_bytes"] if mem["extra_bytes"] is not None else None
+        r6 = {"n": n, "kind": kind, "six_2d_s": t6, "six_1d_s": t1, "six_views_s": tv, "six_2d_mem_x": mem_x}
         six_rows.append(r6)
         print(_six_md(r6), flush=True)
-        del y6, cols
 
 
 def kernel_choice(n: int) -> str:
@@ -306,13 +309,14 @@ HEADER = (
 
 SIX_HEADER = (
     "| n | estimator | one 2-D call (n, 6) s | six 1-D calls, contiguous s | ratio "
-    "| six 1-D calls on y[:, c] s | ratio |\n|---|---|---|---|---|---|---|"
+    "| six 1-D calls on y[:, c] s | ratio | 2-D call's peak extra memory / input |\n|---|---|---|---|---|---|---|---|"
 )
 
 
 def _six_md(r: dict) -> str:
     return (f"| {r['n']:.3g} | {r['kind']} | {r['six_2d_s']:.2f} | {r['six_1d_s']:.2f} | {r['six_2d_s'] / r['six_1d_s']:.2f} "
-            f"| {r['six_views_s']:.2f} | {r['six_2d_s'] / r['six_views_s']:.2f} |")
+            f"| {r['six_views_s']:.2f} | {r['six_2d_s'] / r['six_views_s']:.2f} "
+            f"| {'n/a' if r.get('six_2d_mem_x') is None else format(r['six_2d_mem_x'], '.2f')} |")
 
 
 def _row_md(r: dict) -> str:

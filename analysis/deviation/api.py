@@ -7,6 +7,8 @@ per function; phase data x in s (or any unit), frequency data y in any unit (rad
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from analysis.deviation import kernels
@@ -102,8 +104,6 @@ def _compute(kind, data, rate, data_type, taus, confidence, workers=None, overwr
             " (every tau is below 1/rate or leaves fewer than two terms)"
         )
     C = 1 if a.ndim == 1 else a.shape[1]
-    mean = np.empty(C) if data_type == "freq" else None
-    x = kernels.to_phase(a, rate, data_type, workers, overwrite=overwrite, means=mean)  # (C, N), contiguous rows
     tau = m / rate
     nterms = _n_terms(kind, N, m).astype(np.int64)
     shape = (len(m), C)
@@ -111,9 +111,34 @@ def _compute(kind, data, rate, data_type, taus, confidence, workers=None, overwr
     n = np.empty(shape, dtype=np.int64)
     alpha = np.empty(shape, dtype=np.int64)
 
-    def channel(c, w):
-        d = np.sqrt(_variance(kind, _sumsq(kind, x[c], m, w), nterms, m, tau))
-        return (d,) + tuple(confidence_stats(kind, x[c], m, d, nterms, confidence))
+    def stats(xc, w):
+        d = np.sqrt(_variance(kind, _sumsq(kind, xc, m, w), nterms, m, tau))
+        return (d,) + tuple(confidence_stats(kind, xc, m, d, nterms, confidence))
+
+    if kernels.streams_channels(a, data_type, overwrite):
+        # several channels of float64 rate samples: each channel's phase is integrated into a
+        # buffer of its thread's, used for its statistics, and the buffer reused for the next
+        # channel: one phase row per thread in memory, not one per channel (1/3 of a 6-channel
+        # input instead of all of it on two threads), and fewer fresh pages to fault in
+        mean = kernels.freq_means(a, workers)
+        spare, lock = [], threading.Lock()
+
+        def channel(c, w):
+            with lock:
+                buf = spare.pop() if spare else None
+            if buf is None:
+                buf = kernels.phase_buffer(N)
+            try:
+                return stats(kernels.channel_phase(a[:, c], mean[c], rate, w, buf), w)
+            finally:
+                with lock:
+                    spare.append(buf)
+    else:
+        mean = np.empty(C) if data_type == "freq" else None
+        x = kernels.to_phase(a, rate, data_type, workers, overwrite=overwrite, means=mean)  # (C, N), contiguous rows
+
+        def channel(c, w):
+            return stats(x[c], w)
 
     # several channels: one per thread, the interval statistics included
     for c, (d, lc, hc, ec, ac) in enumerate(kernels.per_channel(channel, C, N, workers)):
@@ -158,7 +183,9 @@ Notes
 -----
 Frequency data are integrated to phase after removing their mean, with compensated summation,
 so a large bias (9.81 m/s^2) costs no digits. Peak extra memory is one float64 phase array the
-size of the input (none for 1-D float64 phase input); no other O(N) temporaries.
+size of the input (none for 1-D float64 phase input, nor with ``overwrite``); for 2-D float64
+frequency data one phase row per thread, each reused from channel to channel (on two threads,
+a third of a 6-channel input); no other O(N) temporaries.
 
 Raises
 ------

@@ -201,15 +201,61 @@ def _freq_to_phase1(y1, n, rate, pieces, means=None):
     mean = math.fsum([v for s in sums for v in s[:2]]) / n
     if means is not None:
         means[:] = mean
+    x = _empty((1, n + 1))
+    _integrate_column(y1, mean, rate, pieces, x[0])
+    return x
+
+
+def _integrate_column(y1, mean, rate, pieces, out):
+    """``out`` (n + 1,) = the phase of one channel ``y1`` (n,) whose mean is known, integrated
+    in the row chunks ``pieces`` (one per thread; their double-double offsets first)."""
     sums = _run(_nb_phase.chunk_sums1, [(y1, r0, r1, mean) for r0, r1 in pieces[:-1]])
     g_hi, g_lo = _offsets([s[:2] for s in sums])
-    x = _empty((1, n + 1))
-    x[0, 0] = 0.0
+    out[0] = 0.0
     _run(
         _nb_phase.integrate1,
-        [(y1, r0, r1, mean, g_hi[k], g_lo[k], 1.0 / rate, x[0]) for k, (r0, r1) in enumerate(pieces)],
+        [(y1, r0, r1, mean, g_hi[k], g_lo[k], 1.0 / rate, out) for k, (r0, r1) in enumerate(pieces)],
     )
-    return x
+
+
+def phase_buffer(N: int) -> np.ndarray:
+    """An uninitialised phase row of N points for :func:`channel_phase` (pre-faulted if large)."""
+    return _empty(N)
+
+
+def streams_channels(a: np.ndarray, data_type: str, overwrite: bool = False) -> bool:
+    """True when :func:`channel_phase` can give the phases of ``a`` one channel at a time:
+    float64 frequency data (n, C > 1) that are not to be integrated in place."""
+    return (data_type == "freq" and a.ndim == 2 and a.shape[1] > 1 and a.dtype == np.float64
+            and not (overwrite and spare_slot_phase(a) is not None))
+
+
+def freq_means(y: np.ndarray, workers: int | None = None) -> np.ndarray:
+    """Means (C,) of the channels of validated rate samples ``y`` (n, C), compensated sums (one
+    read of the input, as :func:`to_phase` does it). Raises ValueError on NaN or infinite samples."""
+    n, C = y.shape
+    w = _nworkers(n * C, workers)
+    if y.strides[0] == y.itemsize:  # contiguous columns: one column per task
+        sums = _run(_nb_phase.chunk_sums1, [(y[:, c], 0, n, 0.0) for c in range(C)], w)
+        _check_finite(sum(int(s[2]) for s in sums))
+        return np.array([math.fsum([s[0], s[1]]) / n for s in sums])
+    pieces = _chunks(0, n, w, align=_nb_phase._BLOCK)
+    zero = np.zeros(C)
+    outs = [np.zeros((C, 3)) for _ in pieces]
+    _run(_nb_phase.chunk_sums, [(y, r0, r1, zero, o) for (r0, r1), o in zip(pieces, outs)])
+    _check_finite(int(sum(o[:, 2].sum() for o in outs)))
+    return np.array([math.fsum([v for o in outs for v in o[c, :2]]) / n for c in range(C)])
+
+
+def channel_phase(y1: np.ndarray, mean: float, rate: float, workers: int | None, out: np.ndarray) -> np.ndarray:
+    """Phase of one channel of rate samples, ``y1`` (n,) (any stride: a column ``y[:, c]``),
+    integrated into ``out`` (n + 1,) after removing ``mean`` (from :func:`freq_means`); returns
+    ``out``. The same values as that channel's row of :func:`to_phase` (the integration gives
+    the same bits for any chunking). A 2-D call computes its channels through this, each into
+    a buffer it reuses, so it holds one phase row per thread instead of one per channel."""
+    n = y1.shape[0]
+    _integrate_column(y1, float(mean), rate, _chunks(0, n, _nworkers(n, workers), align=_nb_phase._BLOCK), out)
+    return out
 
 
 def _offsets(chunk_sums):
