@@ -34,8 +34,10 @@ from dataclasses import dataclass, field
 
 from analysis.errors import ImunoiseError
 from analysis.noise.model import TERMS, si_unit
+from analysis.types import SI_UNIT
 
 SCHEMA_PREFIX = "imunoise.analysis/"
+SCHEMA = SCHEMA_PREFIX + "1"  # the one version these writers read
 #: a ROS graph resource name (wiki.ros.org/Names): optional leading / or ~, then segments that
 #: start with a letter and hold letters, digits and underscores
 _ROS_NAME = re.compile(r"^[/~]?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -114,6 +116,18 @@ class Picked:
         return self.value
 
 
+def _is_number(v) -> bool:
+    """A JSON number that is a float (int or float; not a bool, not a numeric string, not an
+    integer too large for a float)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
+
+
 def _first(*candidates):
     for c in candidates:
         if c not in (None, ""):
@@ -166,9 +180,12 @@ class Context:
         schema = str(result.get("schema", ""))
         if not schema.startswith(SCHEMA_PREFIX) or not isinstance(result.get("channels"), dict):
             raise ExportError(
-                f"not an imunoise analysis (schema {schema or 'missing'!r}, want {SCHEMA_PREFIX}1 with 'channels'); "
+                f"not an imunoise analysis (schema {schema or 'missing'!r}, want {SCHEMA} with 'channels'); "
                 "make one with `imunoise analyze FILE --json OUT`"
             )
+        if schema != SCHEMA:  # another version may mean other keys or units: read none of it
+            raise ExportError(f"analysis schema {schema!r} is not one this export reads ({SCHEMA}); "
+                              "re-run `imunoise analyze FILE --json OUT` with this version")
         unknown = set(extra) - {"settings", "clamp"}
         if unknown:
             raise ExportError(f"unknown export option(s) {', '.join(sorted(unknown))}; options are combine, inflate, "
@@ -208,6 +225,39 @@ class Context:
             s: tuple(c for c in chans if isinstance(self.channels.get(c), dict))
             for s, chans in SENSOR_CHANNELS.items()
         }
+        self._check_units()
+        r = result.get("rate_hz")
+        if r is not None and not (_is_number(r) and math.isfinite(float(r)) and r > 0):
+            # not "the analysis has no rate": it has one, and it is wrong
+            raise ExportError(f"the analysis' rate_hz is {r!r}, not a positive number of Hz; "
+                              "give the rate option or re-run the analysis")
+
+    def _check_units(self) -> None:
+        """The writers read SI values: an analysis that states another unit for a channel or a
+        term (a hand-edited or foreign file, deg/h for instance) is refused, not converted
+        silently as if it were SI; so is a term value or limit that is not a JSON number."""
+        for sensor, chans in self.sensors.items():
+            for c in chans:
+                ch = self.channels[c]
+                said = ch.get("sensor")
+                if said is not None and said != sensor:
+                    raise ExportError(f"channel {c} is a {sensor} channel, but the analysis calls it {said!r}")
+                u = ch.get("unit")
+                if u is not None and u != SI_UNIT[sensor]:
+                    raise ExportError(f"channel {c} is in {u!r}; the export reads SI analyses ({SI_UNIT[sensor]})")
+                terms = ch.get("terms")
+                for term in TERMS:
+                    t = terms.get(term) if isinstance(terms, dict) else None
+                    u = t.get("unit") if isinstance(t, dict) else None
+                    if u is not None and u != SI_UNITS[sensor][term]:
+                        raise ExportError(f"{c} {term} is in {u!r}; the export reads SI values "
+                                          f"({SI_UNITS[sensor][term]})")
+                    for key, v in (t.items() if isinstance(t, dict) else [("value", t)]):
+                        if key in ("value", "lo", "hi") and v is not None and not _is_number(v):
+                            # "0.5" or true is no number the analysis wrote; reading it as one
+                            # (or as missing) would hide the damage
+                            what = "the value" if key == "value" else f"the {key} limit"
+                            raise ExportError(f"{c} {term}: {what} {v!r} is not a number")
 
     # -- metadata -------------------------------------------------------------------------
     def _meta(self, *keys):
@@ -252,12 +302,8 @@ class Context:
 
     @property
     def recording_rate(self) -> float | None:
-        r = self.result.get("rate_hz")
-        try:
-            r = float(r)
-        except (TypeError, ValueError):
-            return None
-        return r if math.isfinite(r) and r > 0 else None
+        r = self.result.get("rate_hz")  # None or a positive number (checked in __init__)
+        return None if r is None else float(r)
 
     def rate(self, usual: float, what: str = "IMU rate") -> tuple[float, str]:
         """The rate a format needs and a sentence saying where it came from."""
@@ -330,10 +376,8 @@ class Context:
             reason = _first(t.get("reason"), t.get("why"), t.get("note"))
         else:
             v = t
-        try:
-            v = None if v is None else float(v)
-        except (TypeError, ValueError):
-            v = None
+        if v is not None:
+            v = float(v)  # a number: checked in __init__
         if v is not None and math.isfinite(v) and v >= 0:
             return v, "fit", None
         reason = reason or "the fit gave no value"

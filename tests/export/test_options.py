@@ -258,3 +258,53 @@ def test_a_topic_that_is_no_ros_name_is_refused(result, topic):
 def test_a_ros_topic_reads_back_from_every_format(result, topic):
     assert yaml.safe_load(export(result, "kalibr", topic=topic))["rostopic"] == topic
     assert f'"{topic}"' in export(result, "openvins", topic=topic) and f'"{topic}"' in export(result, "vins", topic=topic)
+
+
+# -- an analysis the export must not read as if it were SI imunoise.analysis/1 ------------------
+
+def _edited(change):
+    res = make_result()
+    change(res)
+    return res
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda r: r.update(schema="imunoise.analysis/2"), "schema 'imunoise.analysis/2' is not one this export reads"),
+    (lambda r: r["channels"]["gx"]["terms"]["N"].update(value="3.1e-4"), "gx N: the value '3.1e-4' is not a number"),
+    (lambda r: r["channels"]["ay"]["terms"]["B"].update(value=True), "ay B: the value True is not a number"),
+    (lambda r: r["channels"]["gz"]["terms"]["N"].update(value=10**400), "gz N: the value 1000"),
+    (lambda r: r["channels"]["gy"]["terms"]["N"].update(unit="deg/sqrt(h)"), r"gy N is in 'deg/sqrt\(h\)'.*rad/s/sqrt\(Hz\)"),
+    (lambda r: r["channels"]["az"].update(unit="g"), r"channel az is in 'g'.*m/s\^2"),
+    (lambda r: r["channels"]["gx"].update(sensor="accel"), "channel gx is a gyro channel, but the analysis calls it 'accel'"),
+    (lambda r: r.update(rate_hz="200"), "rate_hz is '200', not a positive number"),
+    (lambda r: r.update(rate_hz=-200.0), "rate_hz is -200.0"),
+    (lambda r: r.update(rate_hz=float("nan")), "rate_hz is nan"),
+    (lambda r: r.update(rate_hz=True), "rate_hz is True"),
+])
+@pytest.mark.parametrize("fmt", ["kalibr", "px4", "json"])
+def test_an_analysis_in_other_units_or_types_is_refused_not_read_as_si(change, message, fmt):
+    # before: the values were exported as they stood (deg/sqrt(h) as rad/s/sqrt(Hz)), "0.5" was
+    # read as 0.5, schema /2 passed, and a bad rate_hz became the format's usual 200 Hz
+    with pytest.raises(ExportError, match=message):
+        export(_edited(change), fmt)
+
+
+def test_the_analysis_as_written_still_exports_with_its_units_and_rate():
+    res = make_result(rate_hz=400)  # an integer rate is a number
+    assert yaml.safe_load(export(res, "kalibr"))["update_rate"] == 400.0
+    res["rate_hz"] = None  # no rate: the format's usual one, said
+    assert "usual rate" in export(res, "kalibr")
+    for c in res["channels"].values():  # units and sensor are optional
+        del c["unit"], c["sensor"]
+        for t in c["terms"].values():
+            del t["unit"]
+    assert kal(res)["gyroscope_noise_density"] == pytest.approx(max(TRUTH["N"][c] for c in G), rel=1e-15)
+
+
+def test_cli_refuses_an_analysis_in_other_units_in_one_line(tmp_path, capsys):
+    a = tmp_path / "a.json"
+    a.write_text(json.dumps(_edited(lambda r: r["channels"]["gx"]["terms"]["N"].update(unit="deg/sqrt(h)"))))
+    out = tmp_path / "imu.yaml"
+    assert main(["export", str(a), "--format", "kalibr", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("imunoise: error:") and "deg/sqrt(h)" in err and "\n" not in err and not out.exists()
