@@ -229,12 +229,45 @@ def _check_temp(tm, where):
         raise ValueError(f"{where}.temperature.use: 'polynomial' or 'lut', got {use!r}")
 
 
+_SI = {"accel": "m/s^2", "gyro": "rad/s", "temperature": "degC"}
+
+
+def _check_units(units, expected: dict, where: str) -> None:
+    """A ``units`` entry, where there is one, must state the SI units :func:`apply` works in:
+    a file in deg/s or g (hand-made, or from another tool) would otherwise be applied as if SI."""
+    if units is None:
+        return
+    if not isinstance(units, dict):
+        raise ValueError(f"{where}: expected an object of units")
+    for key, want in expected.items():
+        if key in units and units[key] != want:
+            raise ValueError(f"{where}.{key} is {units[key]!r}; calibrations are applied in SI ({want})")
+
+
+def _check_temp_units(tm, sensor: str) -> None:
+    if not isinstance(tm, dict):
+        return
+    unit = _SI[sensor]
+    poly = tm.get("polynomial")
+    if isinstance(poly, dict) and poly.get("units") is not None:
+        n = len(poly.get("coefficients") or [[]])
+        degree = len((poly.get("coefficients") or [[]])[0]) if n else 0
+        want = [f"{unit}/degC^{j}" if j > 1 else f"{unit}/degC" for j in range(1, degree + 1)]
+        if poly["units"] != want:
+            raise ValueError(f"{sensor}.temperature.polynomial.units is {poly['units']!r}; "
+                             f"calibrations are applied in SI ({want})")
+    lut = tm.get("lut")
+    if isinstance(lut, dict) and lut.get("units") is not None and lut["units"] != unit:
+        raise ValueError(f"{sensor}.temperature.lut.units is {lut['units']!r}; calibrations are applied in SI ({unit})")
+
+
 def validate(cal: dict) -> dict:
     """Check a CAL.json document; return it. Raises ``ValueError`` saying what is wrong."""
     if not isinstance(cal, dict):
         raise ValueError("not a JSON object")
     if cal.get("schema") != SCHEMA:
         raise ValueError(f"schema is {cal.get('schema')!r}, expected {SCHEMA!r}")
+    _check_units(cal.get("units"), _SI, "units")
     if cal.get("model") not in ("full", "simplified"):
         raise ValueError(f"model must be 'full' or 'simplified', got {cal.get('model')!r}")
     for sensor in ("accel", "gyro"):
@@ -259,6 +292,9 @@ def validate(cal: dict) -> dict:
         if abs(np.linalg.det(T)) < 1e-6:
             raise ValueError(f"{sensor}: I + diag(scale) + misalignment is singular")
         _check_temp(s.get("temperature"), sensor)
+        _check_temp_units(s.get("temperature"), sensor)
+    _check_units(cal["gyro"].get("units"), {"bias": "rad/s", "g_sensitivity": "rad/s per m/s^2"}, "gyro.units")
+    _check_units(cal["accel"].get("units"), {"bias": "m/s^2"}, "accel.units")
     _arr(cal["gyro"], "g_sensitivity", (3, 3), "gyro")
     return cal
 

@@ -62,6 +62,13 @@ def test_save_load_round_trip(fitted, tmp_path):
     (lambda c: c["accel"]["misalignment"][0].__setitem__(0, 0.1), "diagonal"),
     (lambda c: c["gyro"].update(misalignment_form="wobbly"), "misalignment_form"),
     (lambda c: c.update(model="fancy"), "model"),
+    # a file in other units would be applied as if SI (before: the units entries were not read)
+    (lambda c: c["units"].update(gyro="deg/s"), r"units.gyro is 'deg/s'; calibrations are applied in SI \(rad/s\)"),
+    (lambda c: c["units"].update(accel="g"), r"units.accel is 'g'.*m/s\^2"),
+    (lambda c: c["units"].update(temperature="degF"), "units.temperature is 'degF'"),
+    (lambda c: c.update(units="SI"), "units: expected an object"),
+    (lambda c: c["gyro"]["units"].update(bias="deg/h"), r"gyro.units.bias is 'deg/h'"),
+    (lambda c: c["gyro"]["units"].update(g_sensitivity="deg/s per g"), "gyro.units.g_sensitivity"),
 ])
 def test_load_refuses_bad_files(fitted, tmp_path, mutate, msg):
     cal = json.loads(json.dumps(fitted[2]))

@@ -126,3 +126,16 @@ def test_cli_temperature_model(setup, tmp_path, capsys):
                  "--temperature-model", "lut"]) == 2
     assert "--temperature-model needs --thermal" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize("sensor, path, value, msg", [
+    ("gyro", ("polynomial", "units"), ["deg/s/degC"], r"gyro.temperature.polynomial.units is \['deg/s/degC'\]"),
+    ("accel", ("lut", "units"), "mg", "accel.temperature.lut.units is 'mg'"),
+])
+def test_temperature_terms_in_other_units_are_refused(setup, sensor, path, value, msg):
+    m, thermal, rec, ups = setup
+    cal = json.loads(json.dumps(C.fit(rec, poses=ups, thermal=thermal)))
+    C.validate(cal)  # as written: its own units are SI
+    cal[sensor]["temperature"][path[0]][path[1]] = value
+    with pytest.raises(ValueError, match=msg):
+        C.validate(cal)
