@@ -111,6 +111,8 @@ class Recorder:
         self._stop_reason = None
         self._error: str | None = None
         self._connected = False
+        self._ever_connected = False
+        self._port_error = None  # why the port could not be opened, while it cannot
         self._port_path = None
         self._temperature = math.nan
         self._session = {"reconnects": 0, "disconnects": 0, "stall_reopens": 0}
@@ -201,6 +203,8 @@ class Recorder:
             "segment": self.store.segment,
             "stop_reason": self._stop_reason,
             "error": self._error,
+            "ever_connected": self._ever_connected,
+            "port_error": self._port_error,
             "last": {"t": sp[:, 0].tolist(), **{c: sp[:, i + 1].tolist() for i, c in
                                                 enumerate(("gx", "gy", "gz", "ax", "ay", "az"))}},
         }
@@ -247,7 +251,9 @@ class Recorder:
                         port = None
                         if down_since is None:
                             down_since = now
-                            self.store_event("port_unavailable", port=dev.port, error=" ".join(str(e).split())[:200])
+                            why = " ".join(str(e).split())[:200]
+                            self._port_error = why
+                            self.store_event("port_unavailable", port=dev.port, error=why)
                         self._stop.wait(backoff)
                         backoff = min(backoff * 2, max(dev.backoff_max_s, 0.05))
                         continue
@@ -260,6 +266,8 @@ class Recorder:
                     self._count_reconnect = True
                     ever = True
                     self._connected = True
+                    self._ever_connected = True
+                    self._port_error = None
                     self._state = "recording"
                     target = os.path.realpath(dev.port)
                     self.store_event("connected", port=dev.port, device_node=target,

@@ -144,9 +144,16 @@ def run(args) -> int:
             raise ImunoiseError("no device could be recorded")
         every = args.status_every
         waited = 0.0
+        said = {}  # recorder -> the port error last printed (once per outage, not per retry)
         while not stop.is_set() and any(not r.wait(0) for r in recorders):
             stop.wait(0.2)
             waited += 0.2
+            for r in recorders:
+                st = r.status()
+                if st["port_error"] and said.get(r) != st["port_error"]:
+                    print(f"imunoise: {st['name']}: cannot open {st['port']}: {st['port_error']}; retrying",
+                          file=sys.stderr, flush=True)
+                said[r] = st["port_error"]
             if every and waited >= every:
                 waited = 0.0
                 for r in recorders:
@@ -162,6 +169,11 @@ def run(args) -> int:
               file=sys.stderr, flush=True)
         if r.error:
             failed.append(r.error)
+        elif not st["ever_connected"]:  # nothing recorded, and not for want of data: say so
+            why = f": {st['port_error']}" if st["port_error"] else ""
+            who = "" if st["name"] == st["port"] else f"{st['name']}: "
+            failed.append(f"{who}{st['port']} could not be opened in the whole run "
+                          f"({st['elapsed_s']:.1f} s){why}")
     if failed:
         if len(recorders) == 1 and len(specs) == 1:
             raise ImunoiseError(failed[0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -257,15 +258,32 @@ def test_a_serial_number_given_as_a_toml_number_is_its_text(tmp_path):
     (spec,) = load_config(cfg)
     assert spec.device.serial == "1234"
 
-def test_a_port_that_never_appears_keeps_the_run_open(tmp_path, capsys):
+def test_a_port_that_never_appears_keeps_the_run_open_and_says_so(tmp_path, capsys):
     run = tmp_path / "run"
-    rc, err = cli(capsys, "acquire", "--port", tmp_path / "nothing", "--protocol", "xsens", "--run-dir", run,
+    port = tmp_path / "nothing"
+    rc, err = cli(capsys, "acquire", "--port", port, "--protocol", "xsens", "--run-dir", run,
                   "--duration", 0.6, "--status-every", 0)
-    assert rc == 0, err
+    # the run waited for the device the whole time; that nothing came is an error, said on the
+    # way (once, not per retry) and at the end (before: 0 samples and exit 0)
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert sum("cannot open" in ln and "retrying" in ln for ln in lines) == 1, err
+    assert lines[-1].startswith(f"imunoise: error: {port} could not be opened in the whole run"), err
+    assert "No such file or directory" in lines[-1]
     man = manifest(run)
     assert man["state"] == "stopped" and man["counters"]["frames_ok"] == 0 and man["connected"] is False
     events = [json.loads(x)["event"] for x in (run / "events.jsonl").read_text().splitlines()]
     assert "port_unavailable" in events
+
+
+def test_a_file_that_is_no_serial_port_is_an_error_at_the_end(tmp_path, capsys):
+    plain = tmp_path / "plain.bin"
+    plain.write_bytes(b"")
+    rc, err = cli(capsys, "acquire", "--port", plain, "--protocol", "vectornav", "--run-dir", tmp_path / "run",
+                  "--duration", 0.5, "--status-every", 0, "--name", "imu-a")
+    assert rc == 2, err
+    assert err.strip().splitlines()[-1].startswith(f"imunoise: error: imu-a: {plain} could not be opened"), err
+    assert "Inappropriate ioctl" in err
 
 
 def test_simulator_command_line(tmp_path):
@@ -283,14 +301,19 @@ def test_simulator_command_line(tmp_path):
 
 def test_simulate_serial_subcommand(tmp_path, capsys):
     """``imunoise simulate --serial`` (service/cli/simulate.py calls acquisition.simserial)."""
+    # recorded through --link: the recorder reopens its port by path until its duration ends,
+    # and a /dev/pts/N the simulator freed may be another test's new pty by then (it took the
+    # port of a test in the other xdist worker: "Could not exclusively lock port")
+    link = tmp_path / "imu"
     p = popen([*IMUNOISE, "simulate", "--serial", "mavlink", "--rate", "100", "--duration", "1.0",
-               "--wait-for-reader", "--corrupt", "0.05"])
-    path = p.stdout.readline().strip()
-    if not path.startswith("/dev/pts/"):
+               "--wait-for-reader", "--corrupt", "0.05", "--link", str(link)])
+    path = p.stdout.readline().strip()  # with --link, the link (the port to give a reader)
+    if path != str(link):
         p.kill()
         pytest.skip(f"imunoise simulate --serial is not wired: {p.stderr.read()[-300:]}")
+    assert os.path.realpath(link).startswith("/dev/pts/")
     run = tmp_path / "run"
-    rc, err = cli(capsys, "acquire", "--port", path, "--protocol", "mavlink", "--run-dir", run, "--duration", 4.0,
+    rc, err = cli(capsys, "acquire", "--port", link, "--protocol", "mavlink", "--run-dir", run, "--duration", 4.0,
                   "--status-every", 0)
     rest, _ = p.communicate(timeout=20)
     st = json.loads(rest.strip().splitlines()[-1])
