@@ -428,10 +428,12 @@ class SimSerial:
 def _add(parser, *flags, **kw):
     if any(f in parser._option_string_actions for f in flags):
         return
-    if kw.get("type") is float:
-        from analysis._args import finite_float
+    from analysis._args import finite_float, seed
 
+    if kw.get("type") is float:
         kw["type"] = finite_float
+    elif "--seed" in flags:
+        kw["type"] = seed  # a whole number >= 0
     parser.add_argument(*flags, **kw)
 
 

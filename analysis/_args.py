@@ -1,4 +1,4 @@
-"""The argparse type of number options, shared by the ``imunoise`` command (``service.cli``) and
+"""The argparse types of number options, shared by the ``imunoise`` command (``service.cli``) and
 the serial simulator's own command line (``acquisition.simserial``)."""
 
 from __future__ import annotations
@@ -20,4 +20,16 @@ def finite_float(text: str) -> float:
         raise NotANumber(f"{text!r} is not a number") from None
     if not math.isfinite(x):
         raise NotANumber(f"{text!r} is not a finite number")
+    return x
+
+
+def seed(text: str) -> int:
+    """A random seed: a whole number >= 0 (numpy's generators refuse a negative one, and said
+    "expected non-negative integer" without naming the option)."""
+    try:
+        x = int(text)
+    except ValueError:
+        raise NotANumber(f"{text!r} is not a whole number") from None
+    if x < 0:
+        raise NotANumber(f"must be a whole number >= 0, not {x}")
     return x

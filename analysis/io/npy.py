@@ -30,8 +30,9 @@ def read(path, *, channels=None, mmap: bool = True, **_) -> Recording:
 
     Parameters
     ----------
-    channels : sequence of str, optional
-        Names of the columns after ``t`` (``"temp"`` allowed once).
+    channels : sequence of str, or str, optional
+        Names of the columns after ``t`` (``"temp"`` allowed once); a string is split at commas
+        (``"gx,gy,gz"``, as ``imunoise analyze -O channels=gx,gy,gz`` passes it).
     mmap : bool
         Memory-map the file (default) instead of loading it.
     """
@@ -62,7 +63,16 @@ def read(path, *, channels=None, mmap: bool = True, **_) -> Recording:
         else:
             raise InputError(path, f"{arr.shape[1]} columns: expected 7 (t, gx, gy, gz, ax, ay, az), 8 (+ temp) "
                                    f"or 4 (t, gx, gy, gz); pass channels=... for other layouts")
-    channels = tuple(channels)
+    if isinstance(channels, str):  # "gx,gy,gz" as a command line gives it (-O channels=...)
+        channels = [x.strip() for x in channels.split(",")]
+    try:
+        channels = tuple(channels)
+    except TypeError:
+        raise InputError(path, f"channels must be a list of names, got {channels!r}") from None
+    if not all(isinstance(x, str) and x for x in channels):
+        raise InputError(path, f"channels must be non-empty names, got {list(channels)!r}")
+    if len(set(channels)) != len(channels):
+        raise InputError(path, f"channels names a column twice: {', '.join(channels)}")
     if len(channels) != c:
         raise InputError(path, f"{c} columns after t but {len(channels)} channel names given")
     if arr.shape[0] == 0:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import sys
 
+from analysis._args import seed
 from service.cli import finite_float
 
 PROTOCOLS = ("hand", "tumble", "ferraris", "turntable")
@@ -121,7 +122,7 @@ def register(sub) -> None:
                    help="gyro full scale, rad/s: readings beyond it are clipped (default: the preset's, none)")
     m.add_argument("--accel-range", type=finite_float, default=None, metavar="M_S2",
                    help="accelerometer full scale, m/s^2 (default: the preset's, none)")
-    m.add_argument("--seed", type=int, default=1)
+    m.add_argument("--seed", type=seed, default=1)
     m.add_argument("--temperature", nargs=2, type=finite_float, default=None, metavar=("START", "END"),
                    help="temperature ramp over the recording, degC (a thermal run is a --protocol tumble with a ramp "
                         "and long rests, e.g. --rest 40)")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
+from analysis._args import seed
 from service.cli import finite_float
 
 TERMS = "QNBKR"
@@ -60,7 +61,7 @@ def register(sub) -> None:
     p.add_argument("--rate", type=finite_float, default=200.0, metavar="HZ", help="sample rate, Hz (default 200)")
     p.add_argument("--format", default=None, metavar="F",
                    help="csv, parquet, npy, npz, euroc, generic-csv (default: from OUT's extension)")
-    p.add_argument("--seed", type=int, default=None, help="random seed (default: a random one, kept in the truth)")
+    p.add_argument("--seed", type=seed, default=None, help="random seed (default: a random one, kept in the truth)")
     p.add_argument("--preset", default="bmi088", metavar="NAME",
                    help="sensor preset: bmi088 (consumer MEMS), adis16448 (EuRoC), adis16405, stim300 (tactical), "
                         "white (default bmi088)")

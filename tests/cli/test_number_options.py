@@ -51,3 +51,29 @@ def test_empty_or_negative_values_are_refused_not_skipped(tmp_path, capsys, args
     err = capsys.readouterr().err
     assert err.startswith("imunoise: error: ") and says in err, err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("args", [
+    ["simulate", "{d}/s.csv", "--seed", "-1"],
+    ["simulate", "--serial", "csv", "--seed=-1", "--duration", "0.1"],
+    ["calibrate", "simulate", "{d}/c.csv", "--seed", "-3"],
+    ["simulate", "{d}/s.csv", "--seed", "1.5"],
+])
+def test_a_negative_or_fractional_seed_is_refused_naming_seed(tmp_path, capsys, args):
+    # numpy's generators refuse a negative seed with "expected non-negative integer", which the
+    # command printed after starting, naming no option
+    with pytest.raises(SystemExit) as e:
+        main([a.format(d=tmp_path) for a in args])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --seed:" in err and ("whole number >= 0" in err or "not a whole number" in err), err
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_serial_simulators_own_command_line_refuses_a_negative_seed():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "acquisition.simserial", "--serial", "csv", "--seed", "-1",
+                          "--duration", "0.1"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "argument --seed: must be a whole number >= 0, not -1" in out.stderr, out.stderr

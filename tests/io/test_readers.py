@@ -456,3 +456,22 @@ def test_generic_csv_numeric_and_column_options_are_checked(tmp_path, opts, says
     assert io.read(p, format="generic-csv", accel_unit="g").data[0, 5] == pytest.approx(9.80665)
     with pytest.raises(InputError, match=says):
         io.read(p, format="generic-csv", **opts)
+
+
+def test_npy_channels_from_a_command_line_are_names_not_letters(tmp_path, rec, capsys):
+    # -O channels=gx,gy,gz,ax reaches the reader as one string; it was split into characters
+    # ("4 columns after t but 11 channel names given")
+    p = tmp_path / "four.npy"
+    np.save(p, np.column_stack([rec.t, rec.data[:, :4]]))
+    assert io.read(p, channels="gx, gy,gz,ax").channels == ("gx", "gy", "gz", "ax")
+    with pytest.raises(InputError, match="names a column twice"):
+        io.read(p, channels="gx,gx,gz,ax")
+    with pytest.raises(InputError, match="non-empty names"):
+        io.read(p, channels="gx,,gz,ax")
+    with pytest.raises(InputError, match="list of names"):
+        io.read(p, channels=5)
+    from service.cli import main
+
+    out = tmp_path / "a.json"
+    assert main(["analyze", str(p), "-O", "channels=gx,gy,gz,ax", "--json", str(out)]) == 0, capsys.readouterr().err
+    assert set(json.loads(out.read_text())["channels"]) == {"gx", "gy", "gz", "ax"}
