@@ -22,6 +22,13 @@ from analysis._args import seed
 from service.cli import finite_float
 
 PROTOCOLS = ("hand", "tumble", "ferraris", "turntable")
+#: calibrate simulate options only one protocol uses: dest -> (default, that protocol, what for)
+_PROTOCOL_ONLY = {
+    "poses": (18, "hand", "the number of rests by hand; the other protocols have a fixed set of rests"),
+    "turn": (4.0, "ferraris", "the length of the Ferraris protocol's 360-degree turns"),
+    "spin": (10.0, "turntable", "the length of each turntable spin"),
+    "spin_rate": (1.0, "turntable", "the turntable's rate"),
+}
 
 
 def _detect_args(p) -> None:
@@ -58,7 +65,7 @@ def register(sub) -> None:
     f.add_argument("--misalignment", choices=("full", "skew"), default=None,
                    help="form of M_a with known poses: full, all six off-diagonal entries (the default), or skew, "
                         "Eq. 9's small rotation; unknown poses always give triangular (non-orthogonality only)")
-    f.add_argument("--gyro-misalignment", choices=("full", "skew", "none"), default="full",
+    f.add_argument("--gyro-misalignment", choices=("full", "skew", "none"), default=None,
                    help="form of M_g relative to the accelerometer frame: full (default), skew (Eq. 9) or none (M_g = 0)")
     f.add_argument("--no-g-sensitivity", action="store_true", help="do not fit G_g")
     f.add_argument("--rotations", metavar="FILE", help="known rates of constant-rate segments and/or known rotation angles (JSON)")
@@ -66,11 +73,11 @@ def register(sub) -> None:
                    help="do not use the gravity-direction matching of the rotations between rests")
     f.add_argument("--thermal", metavar="FILE", help="thermal run (at rest, with temperature) for the temperature terms")
     f.add_argument("--thermal-format", default=None, help="format of the thermal run (default: detected)")
-    f.add_argument("--temperature-degree", type=int, default=1, metavar="D", help="polynomial degree (default 1: the seed's T dT)")
+    f.add_argument("--temperature-degree", type=int, default=None, metavar="D", help="polynomial degree (default 1: the seed's T dT)")
     f.add_argument("--reference-temperature", type=finite_float, default=None, metavar="DEGC",
                    help="reference temperature of the thermal terms, with --thermal (default: mean of the calibration "
                         "recording, else of the thermal run)")
-    f.add_argument("--lut-step", type=finite_float, default=1.0, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
+    f.add_argument("--lut-step", type=finite_float, default=None, metavar="DEGC", help="lookup-table bin width (default 1 degC)")
     f.add_argument("--temperature-model", choices=("polynomial", "lut"), default=None,
                    help="temperature model the calibration uses, stored in CAL.json (both are fitted and kept): "
                         "polynomial (default) or the seed's lookup table (needs --thermal)")
@@ -102,16 +109,16 @@ def register(sub) -> None:
     m.add_argument("output", help="recording to write (format from the extension, e.g. cal.csv)")
     m.add_argument("--protocol", choices=PROTOCOLS, default="hand",
                    help="hand: rests by hand; tumble: six faces twice; ferraris: imucal's protocol; turntable: spins at known rates")
-    m.add_argument("--poses", type=int, default=18, help="rests for --protocol hand (default 18)")
+    m.add_argument("--poses", type=int, default=None, help="rests for --protocol hand (default 18)")
     m.add_argument("--rest", type=finite_float, default=3.0, metavar="S", help="length of each rest, s (default 3)")
     m.add_argument("--move", type=finite_float, default=2.0, metavar="S",
                    help="length of each motion between rests, s (default 2; shorter is faster: a move by A rad "
                         "peaks at about 1.9 A / S rad/s, 3 rad/s for a half turn in 2 s)")
-    m.add_argument("--turn", type=finite_float, default=4.0, metavar="S",
+    m.add_argument("--turn", type=finite_float, default=None, metavar="S",
                    help="length of each 360-degree turn of --protocol ferraris, s (default 4)")
-    m.add_argument("--spin", type=finite_float, default=10.0, metavar="S",
+    m.add_argument("--spin", type=finite_float, default=None, metavar="S",
                    help="length of each spin of --protocol turntable, s (default 10, ramps of 1 s included)")
-    m.add_argument("--spin-rate", type=finite_float, default=1.0, metavar="RAD_S",
+    m.add_argument("--spin-rate", type=finite_float, default=None, metavar="RAD_S",
                    help="turntable rate, rad/s (default 1)")
     m.add_argument("--rate", type=finite_float, default=100.0, help="sample rate, Hz (default 100)")
     m.add_argument("--preset", default="bmi088", help="IMU preset of analysis.simulate (default bmi088)")
@@ -190,10 +197,44 @@ class _Progress:
             self.open = False
 
 
+def _fit_options_unused(args) -> None:
+    """ValueError for an option given where the fit does not use it (it would change nothing).
+
+    The options whose default is a value (``--temperature-degree``, ``--lut-step``,
+    ``--gyro-misalignment``) default to None in the parser, so giving the default value is told
+    from not giving the option; their defaults are filled in here."""
+    if not args.thermal:
+        for opt, value, why in (
+            ("--temperature-degree", args.temperature_degree, "the temperature polynomial is fitted from a thermal run"),
+            ("--lut-step", args.lut_step, "the temperature lookup table is fitted from a thermal run"),
+            ("--thermal-format", args.thermal_format, "it is the format of the thermal run"),
+        ):
+            if value is not None:
+                raise ValueError(f"{opt} needs --thermal FILE ({why})")
+    if args.model == "simplified":
+        for opt, given, what in (
+            ("--misalignment", args.misalignment is not None, "no accelerometer misalignment M_a"),
+            ("--gyro-misalignment", args.gyro_misalignment is not None, "no gyroscope misalignment M_g"),
+            ("--no-g-sensitivity", args.no_g_sensitivity, "no g-sensitivity G_g"),
+            ("--no-gravity-rotations", args.no_gravity_rotations,
+             "no gyroscope scale or misalignment, which the rotations between rests are used for"),
+        ):
+            if given:
+                raise ValueError(f"{opt} needs --model full (the simplified model, Eq. 13-14, fits biases only: "
+                                 f"{what})")
+    if args.temperature_degree is None:
+        args.temperature_degree = 1
+    if args.lut_step is None:
+        args.lut_step = 1.0
+    if args.gyro_misalignment is None:
+        args.gyro_misalignment = "full"
+
+
 def run_fit(args) -> int:
     from analysis import calibration
     from service.cli import distinct_outputs
 
+    _fit_options_unused(args)
     distinct_outputs({"the recording": args.data, "--poses": args.poses, "--rotations": args.rotations,
                       "--thermal": args.thermal}, {"--json": args.json, "--plot": args.plot})
     rec = _read(args.data, args.format)
@@ -313,6 +354,12 @@ def run_simulate(args) -> int:
     from analysis.simulate import motion
     from analysis.simulate.model import preset
 
+    # the protocol-only options default to None in the parser, so that giving the default value is
+    # told from not giving the option (refused below where the protocol does not use it)
+    given = {name: getattr(args, name) is not None for name in _PROTOCOL_ONLY}
+    for name, (default, _, _) in _PROTOCOL_ONLY.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
     for name in ("rest", "move", "turn", "spin", "rate"):
         v = getattr(args, name)
         if not (np.isfinite(v) and v > 0):
@@ -327,6 +374,11 @@ def run_simulate(args) -> int:
         raise ValueError(f"--terms-scale must be >= 0, got {args.terms_scale:g}")
     if args.protocol == "hand" and args.poses < 2:
         raise ValueError(f"--poses must be at least 2, got {args.poses}")
+    unused = [f"--{name.replace('_', '-')} needs --protocol {protocol} ({why})"
+              for name, (_, protocol, why) in _PROTOCOL_ONLY.items() if given[name] and args.protocol != protocol]
+    if unused:
+        raise ValueError(f"{'; '.join(unused)}; --protocol {args.protocol} does not use "
+                         f"{'it' if len(unused) == 1 else 'them'}")
     rng = np.random.default_rng(args.seed)
     model = _scaled_model(preset(args.preset), args.terms_scale, args.gyro_range, args.accel_range)
     rest, move = args.rest, args.move

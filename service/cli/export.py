@@ -10,6 +10,15 @@ from __future__ import annotations
 from service.cli import finite_float
 
 FORMAT_NAMES = ("kalibr", "openvins", "vins", "orbslam3", "basalt", "px4", "ardupilot", "matlab", "ros", "json")
+#: options only some formats' writers read (analysis.export: ctx.topic, ctx.extra["settings"],
+#: ctx.extra["clamp"]): option -> (the formats that read it, what it is to them)
+FORMAT_ONLY = {
+    "--topic": (("kalibr", "openvins", "vins"), "only their files name a ROS topic"),
+    "--settings": (("orbslam3",), "it is the ORB-SLAM3 settings file version"),
+    "--no-clamp": (("px4", "ardupilot"), "only their parameters have a range to clamp to"),
+}
+#: formats that take no rate at all (no rate enters their numbers)
+NO_RATE = {"vins": "VINS has no IMU-rate key: no rate enters its numbers"}
 
 
 def register(sub) -> None:
@@ -39,6 +48,17 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+def _refuse_unused(args) -> None:
+    """ValueError for an option given with a format whose writer does not read it (it would change nothing)."""
+    given = {"--topic": args.topic is not None, "--settings": args.settings is not None, "--no-clamp": args.no_clamp}
+    for opt, (formats, what) in FORMAT_ONLY.items():
+        if given[opt] and args.format not in formats:
+            names = " or ".join(", ".join(formats).rsplit(", ", 1))
+            raise ValueError(f"{opt} needs --format {names} ({what}); --format {args.format} does not use it")
+    if args.rate is not None and args.format in NO_RATE:
+        raise ValueError(f"--rate does not apply to --format {args.format} ({NO_RATE[args.format]})")
+
+
 def run(args) -> int:
     import sys
 
@@ -47,6 +67,7 @@ def run(args) -> int:
 
     from service.cli import distinct_outputs
 
+    _refuse_unused(args)
     distinct_outputs({"the analysis": args.analysis}, {"--output": args.output})
     result = read_json(args.analysis, "analysis (the output of `imunoise analyze --json`)")
     text = export(

@@ -87,10 +87,34 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+class _NotGiven:
+    """The default of a serial-only option, standing in for it until :func:`run`: an option given
+    on the command line (even with its default value) replaces it, so "given" is told apart from
+    "left at its default". :func:`_serial_only_given` puts the default itself back."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+    def __repr__(self) -> str:
+        return repr(self.value)
+
+
+#: dest -> option string of the options only the serial simulator reads (its group "serial simulator (--serial)")
+_SERIAL_ONLY: dict[str, str] = {}
+
+
 def _add_serial_arguments(p) -> None:
     mod = _simserial()
     if mod is not None:
+        before = set(map(id, p._actions))
         mod.add_arguments(p)
+        for action in p._actions:  # what simserial added, but --serial itself (the options shared are skipped by it)
+            if id(action) in before or "--serial" in action.option_strings or not action.option_strings:
+                continue
+            _SERIAL_ONLY[action.dest] = max(action.option_strings, key=len)
+            action.default = _NotGiven(action.default)
     else:
         p.add_argument("--serial", metavar="PROTOCOL", default=None,
                        help="stream on a pseudo-terminal in this protocol (needs the acquisition package)")
@@ -173,12 +197,27 @@ def _temperature(args):
     return args.temperature
 
 
+def _serial_only_given(args) -> list[str]:
+    """The serial-only options given on the command line; the others get their defaults back."""
+    given = []
+    for dest, flag in _SERIAL_ONLY.items():
+        if not hasattr(args, dest):
+            continue
+        v = getattr(args, dest)
+        if isinstance(v, _NotGiven):
+            setattr(args, dest, v.value)
+        else:
+            given.append(flag)
+    return given
+
+
 def run(args) -> int:
     import json
     import sys
     import time
     from pathlib import Path
 
+    serial_only = _serial_only_given(args)
     if getattr(args, "serial", None):
         mod = _simserial()
         if mod is None:
@@ -189,6 +228,11 @@ def run(args) -> int:
         if getattr(args, "temperature", None) is None:
             args.temperature = 25.0
         return int(mod.run_from_args(args) or 0)
+    if serial_only:
+        raise ValueError(f"{', '.join(serial_only)} need{'s' if len(serial_only) == 1 else ''} --serial PROTOCOL "
+                         f"({'it is an option' if len(serial_only) == 1 else 'they are options'} of the serial "
+                         "simulator; writing a recording to OUT does not use "
+                         f"{'it' if len(serial_only) == 1 else 'them'})")
     if not args.out:
         raise ValueError("simulate: give OUT (the file to write) or --serial PROTOCOL")
 
