@@ -73,7 +73,7 @@ def register(sub) -> None:
                    help="one channel's term, e.g. --set gz.B=1e-5 (SI; repeatable)")
     p.add_argument("--noise-only", action="store_true",
                    help="no deterministic errors (bias, scale, misalignment, g-sensitivity, temperature)")
-    p.add_argument("--gravity-axis", default="z", help="sensor axis pointing up: x, y, z, -x, -y, -z (default z)")
+    p.add_argument("--gravity-axis", default=None, help="sensor axis pointing up: x, y, z, -x, -y, -z (default z)")
     p.add_argument("--temperature", type=finite_float, default=None, metavar="C",
                    help="constant sensor temperature, degC (adds a temp column)")
     p.add_argument("--warmup", default=None, metavar="START,END,TAU",
@@ -211,6 +211,17 @@ def _serial_only_given(args) -> list[str]:
     return given
 
 
+def _file_only_given(args) -> list[str]:
+    """The options of writing a recording that were given: the serial simulator uses none of them."""
+    flags = [("out", "OUT"), ("format", "--format"), ("set", "--set"), ("noise_only", "--noise-only"),
+             ("gravity_axis", "--gravity-axis"), ("warmup", "--warmup"), ("earth_rate", "--earth-rate")]
+    flags += [(f"{sensor}_{t}", f"--{sensor}-{t}") for sensor in ("gyro", "accel") for t in TERMS]
+    def given(v):  # by identity: --earth-rate 0 is given (0.0 == False)
+        return not (v is None or v is False or (isinstance(v, list) and not v))
+
+    return [flag for dest, flag in flags if given(getattr(args, dest, None))]
+
+
 def run(args) -> int:
     import json
     import sys
@@ -223,6 +234,11 @@ def run(args) -> int:
         if mod is None:
             raise ValueError("--serial needs the serial simulator (acquisition.simserial), which is not installed "
                              "in this version; write a file instead: imunoise simulate OUT")
+        file_only = _file_only_given(args)
+        if file_only:
+            raise ValueError(f"{', '.join(file_only)} appl{'ies' if len(file_only) == 1 else 'y'} to writing a "
+                             "recording (OUT); --serial streams the preset's model as it is (choose it with "
+                             "--preset)")
         if getattr(args, "model", None) in (None, "bmi088") and args.preset != "bmi088":
             args.model = args.preset  # --preset chooses the serial simulator's model too
         if getattr(args, "temperature", None) is None:
@@ -235,6 +251,8 @@ def run(args) -> int:
                          f"{'it' if len(serial_only) == 1 else 'them'})")
     if not args.out:
         raise ValueError("simulate: give OUT (the file to write) or --serial PROTOCOL")
+    if args.gravity_axis is None:  # None in the parser, so that --serial can tell it was given
+        args.gravity_axis = "z"
 
     import numpy as np
 

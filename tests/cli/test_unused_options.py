@@ -252,3 +252,29 @@ def test_simulate_serial_with_serial_options_still_streams(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("/dev/") and json.loads(out[-1])["protocol"] == "csv"
     assert json.loads(stats.read_text())["frames"] > 0
+
+
+@pytest.mark.parametrize("extra, flag", [
+    (["{d}/s.csv"], "OUT"),
+    (["--gyro-N", "1e-4"], "--gyro-N"),
+    (["--accel-B", "1e-4"], "--accel-B"),
+    (["--set", "gz.B=1e-5"], "--set"),
+    (["--noise-only"], "--noise-only"),
+    (["--gravity-axis", "z"], "--gravity-axis"),  # its default, given
+    (["--warmup", "20,30,60"], "--warmup"),
+    (["--earth-rate", "0"], "--earth-rate"),  # 0 is given too
+    (["--format", "csv"], "--format"),
+])
+def test_simulate_serial_refuses_the_options_of_writing_a_recording(tmp_path, capsys, extra, flag):
+    # the serial simulator streams its preset's model: these changed nothing it sent
+    err = _refused(capsys, ["simulate", "--serial", "csv", "--duration", "0.2", *(a.format(d=tmp_path) for a in extra)],
+                   f"{flag} applies to writing a recording (OUT)")
+    assert "--preset" in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_simulate_to_a_file_still_takes_its_own_options(tmp_path, capsys):
+    out = tmp_path / "s.csv"
+    assert main(["simulate", str(out), "--duration", "1", "--gravity-axis=-x", "--gyro-N", "1e-4",
+                 "--earth-rate", "0", "--noise-only"]) == 0, capsys.readouterr().err
+    assert json.loads((tmp_path / "s.csv.truth.json").read_text())["gravity_axis"] == "-x"
