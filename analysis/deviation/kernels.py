@@ -149,19 +149,16 @@ def to_phase(a: np.ndarray, rate: float, data_type: str, workers: int | None = N
         return _freq_to_phase1(y[:, 0], n, rate, pieces, means)
     if C > 1 and y.strides[0] == y.itemsize:
         return _freq_to_phase_columns(y, n, rate, workers, overwrite, means)
-    zero = np.zeros(C)
-    outs = [np.zeros((C, 3)) for _ in pieces]
-    _run(_nb_phase.chunk_sums, [(y, r0, r1, zero, o) for (r0, r1), o in zip(pieces, outs)])
-    _check_finite(int(sum(o[:, 2].sum() for o in outs)))
-    mean = np.array([math.fsum([v for o in outs for v in o[c, :2]]) / n for c in range(C)])
+    mean = freq_means(y, workers)
     if means is not None:
         means[:] = mean
     # phase at each chunk start: the compensated sums of (y - mean) over the chunks before it
+    outs = [np.zeros((C, 3)) for _ in pieces[:-1]]
     _run(_nb_phase.chunk_sums, [(y, r0, r1, mean, o) for (r0, r1), o in zip(pieces[:-1], outs)])
     g_hi = np.zeros((len(pieces), C))
     g_lo = np.zeros((len(pieces), C))
     for c in range(C):
-        g_hi[:, c], g_lo[:, c] = _offsets([(o[c, 0], o[c, 1]) for o in outs[: len(pieces) - 1]])
+        g_hi[:, c], g_lo[:, c] = _offsets([(o[c, 0], o[c, 1]) for o in outs])
     x = spare_slot_phase(y) if overwrite else None
     if x is None:
         x = _empty((C, n + 1))
@@ -181,9 +178,7 @@ def _freq_to_phase_columns(y, n, rate, workers, overwrite, means):
     C = y.shape[1]
     w = _nworkers(n * C, workers)
     cols = [y[:, c] for c in range(C)]
-    sums = _run(_nb_phase.chunk_sums1, [(col, 0, n, 0.0) for col in cols], w)
-    _check_finite(sum(int(s[2]) for s in sums))
-    mean = np.array([math.fsum([s[0], s[1]]) / n for s in sums])
+    mean = freq_means(y, workers)
     if means is not None:
         means[:] = mean
     x = spare_slot_phase(y) if overwrite else None
@@ -232,10 +227,11 @@ def streams_channels(a: np.ndarray, data_type: str, overwrite: bool = False) -> 
 
 def freq_means(y: np.ndarray, workers: int | None = None) -> np.ndarray:
     """Means (C,) of the channels of validated rate samples ``y`` (n, C), compensated sums (one
-    read of the input, as :func:`to_phase` does it). Raises ValueError on NaN or infinite samples."""
+    read of the input): contiguous columns one per task, other layouts in row chunks (the ones
+    :func:`to_phase` integrates in). Raises ValueError on NaN or infinite samples."""
     n, C = y.shape
     w = _nworkers(n * C, workers)
-    if y.strides[0] == y.itemsize:  # contiguous columns: one column per task
+    if C > 1 and y.strides[0] == y.itemsize:  # contiguous columns: one column per task
         sums = _run(_nb_phase.chunk_sums1, [(y[:, c], 0, n, 0.0) for c in range(C)], w)
         _check_finite(sum(int(s[2]) for s in sums))
         return np.array([math.fsum([s[0], s[1]]) / n for s in sums])
