@@ -37,13 +37,16 @@ import numpy as np
 
 from analysis.calibration._common import has_sensor
 from analysis.calibration.model import FORM_MEANING, FORMS, form_mismatch
-from analysis.calibration.temperature import temperature_offset
+from analysis.calibration.temperature import UNITS, polynomial_units, temperature_offset
 from analysis.errors import InputError
 from analysis.types import ACCEL_CHANNELS, GYRO_CHANNELS, Recording
 
 __all__ = ["SCHEMA", "CONVENTION", "build", "validate", "load", "save", "apply", "identity"]
 
 SCHEMA = "imunoise.calibration/1"
+#: the units a CAL.json is written (and applied) in: the document's, and the gyro entry's
+SI_UNITS = {**UNITS, "temperature": "degC"}
+GYRO_UNITS = {"bias": UNITS["gyro"], "g_sensitivity": "rad/s per m/s^2"}
 CONVENTION = (
     "measured = (I + diag(scale) + misalignment) * true + bias (+ g_sensitivity * specific force, gyro only) "
     "(+ temperature term), SI units (m/s^2, rad/s, degC; scale and misalignment dimensionless); "
@@ -109,7 +112,7 @@ def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motio
             "g_sensitivity": _l(gb.sigma_g),
         },
         "frame": "the accelerometer frame above (the gyro's misalignment is relative to it)",
-        "units": {"bias": "rad/s", "g_sensitivity": "rad/s per m/s^2"},
+        "units": dict(GYRO_UNITS),
         "estimated": (["bias"] if simplified else ["bias", "scale", "misalignment"])
         + (["g_sensitivity"] if np.any(gb.g_sensitivity) or gb.lsq.x.size > 3 else []),
         "bias_during_motion": "interpolated between rests (the bias wanders: chi-square p = "
@@ -171,7 +174,7 @@ def build(*, model, acc, gb, mf, det, statics, poses, tm_a, tm_g, gravity, motio
         "schema": SCHEMA,
         "model": model,
         "convention": CONVENTION,
-        "units": {"accel": "m/s^2", "gyro": "rad/s", "temperature": "degC"},
+        "units": dict(SI_UNITS),
         "accel": accel,
         "gyro": gyro,
         "fit": fit,
@@ -229,9 +232,6 @@ def _check_temp(tm, where):
         raise ValueError(f"{where}.temperature.use: 'polynomial' or 'lut', got {use!r}")
 
 
-_SI = {"accel": "m/s^2", "gyro": "rad/s", "temperature": "degC"}
-
-
 def _check_units(units, expected: dict, where: str) -> None:
     """A ``units`` entry, where there is one, must state the SI units :func:`apply` works in:
     a file in deg/s or g (hand-made, or from another tool) would otherwise be applied as if SI."""
@@ -247,12 +247,12 @@ def _check_units(units, expected: dict, where: str) -> None:
 def _check_temp_units(tm, sensor: str) -> None:
     if not isinstance(tm, dict):
         return
-    unit = _SI[sensor]
+    unit = UNITS[sensor]
     poly = tm.get("polynomial")
     if isinstance(poly, dict) and poly.get("units") is not None:
-        n = len(poly.get("coefficients") or [[]])
-        degree = len((poly.get("coefficients") or [[]])[0]) if n else 0
-        want = [f"{unit}/degC^{j}" if j > 1 else f"{unit}/degC" for j in range(1, degree + 1)]
+        coef = poly.get("coefficients")  # [3][degree]
+        degree = len(coef[0]) if isinstance(coef, list) and coef and isinstance(coef[0], list) else 0
+        want = polynomial_units(unit, degree)
         if poly["units"] != want:
             raise ValueError(f"{sensor}.temperature.polynomial.units is {poly['units']!r}; "
                              f"calibrations are applied in SI ({want})")
@@ -267,7 +267,7 @@ def validate(cal: dict) -> dict:
         raise ValueError("not a JSON object")
     if cal.get("schema") != SCHEMA:
         raise ValueError(f"schema is {cal.get('schema')!r}, expected {SCHEMA!r}")
-    _check_units(cal.get("units"), _SI, "units")
+    _check_units(cal.get("units"), SI_UNITS, "units")
     if cal.get("model") not in ("full", "simplified"):
         raise ValueError(f"model must be 'full' or 'simplified', got {cal.get('model')!r}")
     for sensor in ("accel", "gyro"):
@@ -293,8 +293,8 @@ def validate(cal: dict) -> dict:
             raise ValueError(f"{sensor}: I + diag(scale) + misalignment is singular")
         _check_temp(s.get("temperature"), sensor)
         _check_temp_units(s.get("temperature"), sensor)
-    _check_units(cal["gyro"].get("units"), {"bias": "rad/s", "g_sensitivity": "rad/s per m/s^2"}, "gyro.units")
-    _check_units(cal["accel"].get("units"), {"bias": "m/s^2"}, "accel.units")
+    _check_units(cal["gyro"].get("units"), GYRO_UNITS, "gyro.units")
+    _check_units(cal["accel"].get("units"), {"bias": UNITS["accel"]}, "accel.units")
     _arr(cal["gyro"], "g_sensitivity", (3, 3), "gyro")
     return cal
 

@@ -29,6 +29,11 @@ from analysis.calibration.lsq import solve
 __all__ = ["fit_thermal", "temperature_offset"]
 
 UNITS = {"accel": "m/s^2", "gyro": "rad/s"}
+
+
+def polynomial_units(unit: str, degree: int) -> list[str]:
+    """Units of the polynomial's coefficients, degree 1 to ``degree``: unit/degC, unit/degC^2, ..."""
+    return [f"{unit}/degC^{j}" if j > 1 else f"{unit}/degC" for j in range(1, degree + 1)]
 MAX_BLOCKS = 300  # block means in the fit (the drift covariance is a dense n x n matrix)
 
 
@@ -157,7 +162,7 @@ def fit_thermal(
         "polynomial": {
             "degree": degree,
             "coefficients": coef.tolist(),
-            "units": [f"{unit}/degC^{j}" if j > 1 else f"{unit}/degC" for j in range(1, degree + 1)],
+            "units": polynomial_units(unit, degree),
         },
         "lut": {"temperature_c": lut_t, "offset": lut_v, "step_c": float(lut_step_c), "units": unit,
                 "outside_range": "held at the end values"},
