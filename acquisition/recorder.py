@@ -172,6 +172,11 @@ class Recorder:
     def error(self) -> str | None:
         return self._error
 
+    @property
+    def port_error(self) -> str | None:
+        """Why the port cannot be opened, while it cannot (None once it is open)."""
+        return self._port_error
+
     def counters(self) -> dict:
         p = self._parser.counters
         tb = self._tb
@@ -231,7 +236,6 @@ class Recorder:
         rdev = None
         backoff = 0.05
         down_since = None
-        ever = False
         last_byte = last_check = time.monotonic()
         try:
             while not self._stop.is_set():
@@ -259,12 +263,11 @@ class Recorder:
                         continue
                     backoff = 0.05
                     self._parser.reset()
-                    if ever:
+                    if self._ever_connected:
                         if self._count_reconnect:
                             self._session["reconnects"] += 1
                         self._tb.new_connection()
                     self._count_reconnect = True
-                    ever = True
                     self._connected = True
                     self._ever_connected = True
                     self._port_error = None

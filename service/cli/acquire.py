@@ -148,12 +148,12 @@ def run(args) -> int:
         while not stop.is_set() and any(not r.wait(0) for r in recorders):
             stop.wait(0.2)
             waited += 0.2
-            for r in recorders:
-                st = r.status()
-                if st["port_error"] and said.get(r) != st["port_error"]:
-                    print(f"imunoise: {st['name']}: cannot open {st['port']}: {st['port_error']}; retrying",
+            for r in recorders:  # the property, not status(): this runs five times a second
+                why = r.port_error
+                if why and said.get(r) != why:
+                    print(f"imunoise: {r.device.label}: cannot open {r.device.port}: {why}; retrying",
                           file=sys.stderr, flush=True)
-                said[r] = st["port_error"]
+                said[r] = why
             if every and waited >= every:
                 waited = 0.0
                 for r in recorders:
