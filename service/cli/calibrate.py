@@ -218,6 +218,8 @@ def _fit_options_unused(args) -> None:
             ("--no-g-sensitivity", args.no_g_sensitivity, "no g-sensitivity G_g"),
             ("--no-gravity-rotations", args.no_gravity_rotations,
              "no gyroscope scale or misalignment, which the rotations between rests are used for"),
+            ("--rotations", args.rotations is not None,
+             "no gyroscope scale or misalignment, which known rates and rotation angles are used for"),
         ):
             if given:
                 raise ValueError(f"{opt} needs --model full (the simplified model, Eq. 13-14, fits biases only: "

@@ -65,6 +65,8 @@ def test_fit_thermal_options_with_thermal_are_used(cal, tmp_path):
     (["--gyro-misalignment", "skew"], "no gyroscope misalignment M_g"),
     (["--no-g-sensitivity"], "--no-g-sensitivity needs --model full"),
     (["--no-gravity-rotations"], "--no-gravity-rotations needs --model full"),
+    (["--rotations", "{d}/cal.poses.json"],
+     "--rotations needs --model full (the simplified model, Eq. 13-14, fits biases only: no gyroscope scale"),
 ])
 def test_fit_simplified_refuses_what_it_does_not_fit(cal, tmp_path, capsys, extra, says):
     out = tmp_path / "c.json"
