@@ -44,6 +44,11 @@ _ROS_NAME = re.compile(r"^[/~]?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
 SENSOR_CHANNELS = {"gyro": ("gx", "gy", "gz"), "accel": ("ax", "ay", "az")}
 COMBINE = ("max", "mean", "rms", "axis")
 MISSING = ("slope", "bound", "error")
+#: the analysis' warnings (``checks``, issue #3) that say its numbers are wrong, not merely less
+#: certain: an accelerometer read in g as if in m/s^2 makes every accelerometer term 0.102x the
+#: truth. An export refuses them unless told to accept them; every other warning is carried into
+#: the file's header.
+WRONG_NUMBERS = ("accel_units", "gyro_units")
 
 #: SI unit of each term, per sensor (issue #3), as the noise model states them.
 SI_UNITS = {s: {t: si_unit(s, t) for t in TERMS} for s in SENSOR_CHANNELS}
@@ -173,6 +178,7 @@ class Context:
         rate: float | None = None,
         missing: str = "slope",
         topic: str | None = None,
+        accept_warnings: bool = False,
         **extra,
     ):
         if not isinstance(result, dict):
@@ -189,7 +195,7 @@ class Context:
         unknown = set(extra) - {"settings", "clamp"}
         if unknown:
             raise ExportError(f"unknown export option(s) {', '.join(sorted(unknown))}; options are combine, inflate, "
-                              "rate, missing, topic, settings, clamp")
+                              "rate, missing, topic, settings, clamp, accept_warnings")
         if combine not in COMBINE:
             raise ExportError(f"combine must be one of {', '.join(COMBINE)}, not {combine!r}")
         if missing not in MISSING:
@@ -211,6 +217,8 @@ class Context:
             # written into YAML: "a b: c" broke the file, "#x" read as null, "" became /imu0
             raise ExportError(f"topic must be a ROS topic name such as /imu0 (letters, digits, _ and /), "
                               f"not {topic!r}")
+        if not isinstance(accept_warnings, bool):
+            raise ExportError(f"accept_warnings must be true or false, not {accept_warnings!r}")
         self.result = result
         self.fmt = fmt
         self.combine = combine
@@ -226,6 +234,13 @@ class Context:
             for s, chans in SENSOR_CHANNELS.items()
         }
         self._check_units()
+        self.warnings = analysis_warnings(result)
+        wrong = [(c, m) for code, c, m in self.warnings if code in WRONG_NUMBERS]
+        if wrong and not accept_warnings:
+            said = "; ".join(f"{c}: {m}" if c else m for c, m in wrong)
+            raise ExportError(f"the analysis warns that its numbers are wrong: {said}. Re-run the analysis with "
+                              "the right units, or accept the warning to export them anyway (imunoise export --accept-warnings; "
+                              "accept_warnings=true in the API)")
         r = result.get("rate_hz")
         if r is not None and not (_is_number(r) and math.isfinite(float(r)) and r > 0):
             # not "the analysis has no rate": it has one, and it is wrong
@@ -381,17 +396,20 @@ class Context:
         if v is not None and math.isfinite(v) and v >= 0:
             return v, "fit", None
         reason = reason or "the fit gave no value"
+        hi = t.get("hi") if isinstance(t, dict) else None  # a number or None (checked in __init__)
+        hi = float(hi) if hi is not None and math.isfinite(float(hi)) and float(hi) > 0 else None
         if self.missing_policy in ("slope", "bound"):
             s = self._slope(ch, term)
+            if s is not None and hi is not None and s > hi:
+                # the slope reading is an upper bound (the curve's floor holds the other terms
+                # too); above the fit's own 95 % limit it contradicts the fit: the limit is the
+                # tighter, still conservative number (a white-noise-only run gave B 2.6x its limit)
+                return hi, "upper", (f"{reason}; the slope reading {fnum(s)} {SI_UNITS[ch_sensor(channel)][term]} "
+                                     "is above that limit")
             if s is not None:
                 return s, "slope", reason
         if self.missing_policy == "bound":
-            hi = t.get("hi") if isinstance(t, dict) else None
-            try:
-                hi = None if hi is None else float(hi)
-            except (TypeError, ValueError):
-                hi = None
-            if hi is not None and math.isfinite(hi) and hi > 0:
+            if hi is not None:
                 return hi, "upper", reason
             b = self._bound(ch, term) if term in ("N", "K") else None
             if b is not None:
@@ -497,7 +515,33 @@ class Context:
         ]
         out += lines
         out += [f"note: {n}" for n in dict.fromkeys(self.notes)]
+        out += [f"analysis warning{f' ({c})' if c else ''}: {m}"
+                + (" [accepted: exported anyway]" if code in WRONG_NUMBERS else "")
+                for code, c, m in self.warnings]
         return out
+
+
+def ch_sensor(channel: str) -> str:
+    """"gyro" or "accel" for a channel name of SENSOR_CHANNELS."""
+    return next(s for s, chans in SENSOR_CHANNELS.items() if channel in chans)
+
+
+def analysis_warnings(result: dict) -> list[tuple[str, str | None, str]]:
+    """``(code, channel or None, message)`` of every check of severity "warning" or "error" in an
+    analysis: the recording's (``checks``) and each channel's (``channels[c].checks``)."""
+    out = []
+
+    def take(lst, channel):
+        for c in lst if isinstance(lst, list) else []:
+            if isinstance(c, dict) and c.get("severity") in ("warning", "error") and c.get("message"):
+                out.append((str(c.get("code", "")), channel, " ".join(str(c["message"]).split())))
+
+    take(result.get("checks"), None)
+    chans = result.get("channels")
+    for name, ch in (chans.items() if isinstance(chans, dict) else []):
+        if isinstance(ch, dict):
+            take(ch.get("checks"), name)
+    return out
 
 
 def comment_block(lines: list[str], marker: str) -> str:

@@ -16,7 +16,7 @@ import math
 
 from analysis.noise.units import human_units, to_human
 
-from ._common import SENSOR_CHANNELS, SI_UNITS, Context, ExportError
+from ._common import SENSOR_CHANNELS, SI_UNITS, WRONG_NUMBERS, Context, ExportError
 
 def _num(v):
     try:
@@ -82,6 +82,7 @@ def jsonfmt(ctx: Context) -> str:
             "white_std_per_sample": None if n is None else n * math.sqrt(fs),
             "bias_step_std": None if k is None else k / math.sqrt(fs),
             "white_unit": "rad/s" if sensor == "gyro" else "m/s^2",
+            "bias_step_unit": "rad/s" if sensor == "gyro" else "m/s^2",  # per sample step of the bias
         }
     head = ctx.header(
         "imunoise noise export (json): every term per axis, combined per sensor, and discretised",
@@ -111,6 +112,8 @@ def jsonfmt(ctx: Context) -> str:
         "sensors": sensors,
         "discrete": discrete,
         "notes": list(dict.fromkeys(ctx.notes)),
+        "warnings": [{"code": code, "channel": c, "message": m, "accepted": code in WRONG_NUMBERS}
+                     for code, c, m in ctx.warnings],
     }
     try:
         return json.dumps(doc, indent=2, allow_nan=False) + "\n"

@@ -45,6 +45,10 @@ def register(sub) -> None:
     p.add_argument("--settings", choices=("1.0", "legacy"), help="orbslam3: settings file version (default 1.0)")
     p.add_argument("--no-clamp", action="store_true",
                    help="px4/ardupilot: write values outside a parameter's range unchanged")
+    p.add_argument("--accept-warnings", action="store_true",
+                   help="export even when the analysis warns that its numbers are wrong (accelerometer samples "
+                        "that look like g, not m/s^2); the file says so. Other warnings never stop an export: "
+                        "they are copied into its header")
     p.set_defaults(run=run)
 
 
@@ -80,6 +84,7 @@ def run(args) -> int:
         topic=args.topic,
         settings=args.settings,
         clamp=not args.no_clamp,
+        accept_warnings=args.accept_warnings,
     )
     if args.output and args.output != "-":
         atomic_write(args.output, text)  # never leave a half-written parameter file behind

@@ -246,6 +246,21 @@ def test_bound_prefers_the_fits_own_upper_limit():
         export(res, "kalibr")
 
 
+def test_slope_reading_above_the_fits_upper_limit_gives_the_limit():
+    # the slope reading of B (floor / 0.664) is an upper bound itself; where it lies above the fit's
+    # own 95 % limit (a run with no bias instability), the limit is the number, and the file says why
+    res = make_result(null=[(c, "K") for c in A])
+    for c, hi in zip(A, (1e-5, 7e-5, 2e-4)):  # slope readings 1.3 K: 4.2e-5, 3.0e-5, 5.7e-5
+        res["channels"][c]["terms"]["K"].update(lo=0.0, hi=hi)
+    for missing in ("slope", "bound"):
+        text = export(res, "kalibr", missing=missing)
+        used = {"ax": 1e-5, "ay": 1.3 * TRUTH["K"]["ay"], "az": 1.3 * TRUTH["K"]["az"]}
+        assert yaml.safe_load(text)["accelerometer_random_walk"] == pytest.approx(max(used.values()), rel=1e-14)
+        assert "ax K: the fit has no value (not supported by this run; the slope reading" in text
+        assert "is above that limit); the fit's 95 % upper limit 1.0e-05 m/s^3/sqrt(Hz) is used" in text
+        assert "ay K: the fit has no value (not supported by this run); the slope reading" in text
+
+
 @pytest.mark.parametrize("topic", ["a b: c", "#x", "", "/imu 0", "1imu", "/imu0/", 5])
 def test_a_topic_that_is_no_ros_name_is_refused(result, topic):
     # written into YAML unquoted (kalibr): "a b: c" broke the file, "#x" read as null, "" was /imu0

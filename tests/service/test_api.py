@@ -422,6 +422,24 @@ def test_report_and_exports(srv, c, analysis):
     assert c.get(f"/api/v1/analyses/{aid}/export", params={"format": "nope"}).status_code == 422
 
 
+def test_export_refuses_numbers_the_analysis_says_are_wrong(srv, c, tmp_path):
+    # accelerometers written in g: the analysis warns, the export refuses (422) until the warning is accepted
+    path = write_csv(tmp_path / "in_g.csv", minutes=5, rate=100)
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    data[:, 4:] /= 9.80665
+    np.savetxt(path, data, delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="", fmt="%.10g")
+    r = c.post("/api/v1/runs/upload", files={"file": ("in_g.csv", path.read_bytes())}, headers=srv.auth)
+    assert r.status_code == 201, r.text
+    r = c.post("/api/v1/analyses", json={"run_id": r.json()["id"]}, headers=srv.auth)
+    a = wait_analysis(c, r.json()["id"])
+    _need_done(a)
+    assert any(ch["code"] == "accel_units" for ch in a["result"]["checks"])
+    r = c.get(f"/api/v1/analyses/{a['id']}/export", params={"format": "kalibr", "missing": "bound"})
+    assert r.status_code == 422 and "the analysis warns that its numbers are wrong" in r.json()["detail"], r.text
+    r = c.get(f"/api/v1/analyses/{a['id']}/export", params={"format": "kalibr", "missing": "bound", "accept_warnings": "true"})
+    assert r.status_code == 200 and "[accepted: exported anyway]" in r.text, r.text[:300]
+
+
 def test_export_of_unfinished_analysis_is_409(srv, c):
     r = c.post("/api/v1/runs/upload", files={"file": ("tiny.csv", b"t,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,0,0,0,0,0,9.8\n")},
                headers=srv.auth)
