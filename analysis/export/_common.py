@@ -46,9 +46,9 @@ COMBINE = ("max", "mean", "rms", "axis")
 MISSING = ("slope", "bound", "error")
 #: the analysis' warnings (``checks``, issue #3) that say its numbers are wrong, not merely less
 #: certain: an accelerometer read in g as if in m/s^2 makes every accelerometer term 0.102x the
-#: truth. An export refuses them unless told to accept them; every other warning is carried into
-#: the file's header.
-WRONG_NUMBERS = ("accel_units", "gyro_units")
+#: truth; timestamps in ms read as seconds make N 31.6x and K 0.0316x. An export refuses them
+#: unless told to accept them; every other warning is carried into the file's header.
+WRONG_NUMBERS = ("accel_units", "gyro_units", "time_units")
 
 #: SI unit of each term, per sensor (issue #3), as the noise model states them.
 SI_UNITS = {s: {t: si_unit(s, t) for t in TERMS} for s in SENSOR_CHANNELS}

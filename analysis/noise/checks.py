@@ -37,6 +37,10 @@ from analysis.types import Recording, sensor_of
 
 MIN_SAMPLES = 256  # fewer clean samples than this: refuse (no tau range to fit)
 GAP_FACTOR = 1.5  # an interval longer than this many median intervals is a gap
+# IMU sample rates: 1 Hz (averaged logs of navigation-grade units) to 100 kHz; outside, the
+# timestamps are almost surely in another unit than seconds (ms, us, ns)
+RATE_RANGE_HZ = (1.0, 1e5)
+_TIME_UNITS = (("ms", 1e-3, 1e3), ("us", 1e-6, 1e6), ("ns", 1e-9, float("inf")))  # unit, scale, up to this step
 
 
 @dataclass
@@ -77,6 +81,25 @@ def _fmt_t(x: float) -> str:
 # --------------------------------------------------------------------------- timestamps
 
 
+def _time_unit_suspect(rate: float, med: float) -> Check:
+    """The warning for a sample rate no IMU has: read in seconds, timestamps in ms, us or ns make
+    every tau 1e3-1e9 times too long, so N comes out sqrt(f) times and K 1/sqrt(f) times its true
+    value (ADEV is unchanged, tau is scaled by f; IEEE Std 952 slopes)."""
+    lo, hi = RATE_RANGE_HZ
+    if rate < lo:
+        unit, scale = next((u, sc) for u, sc, top in _TIME_UNITS if med <= top)
+        f = 1.0 / scale
+        true_rate = rate * f
+        msg = (f"sample rate {rate:.3g} Hz, below any IMU's ({lo:g} Hz): the timestamps step by {med:.6g} "
+               f"(median), which looks like {unit}, not seconds ({true_rate:.6g} Hz); read as seconds, every "
+               f"tau is {f:g} times too long, N comes out {f ** 0.5:.3g}x and K {f ** -0.5:.3g}x its true value "
+               f"(read the file with its time unit, e.g. --format generic-csv -O time_unit={unit})")
+        return Check("time_units", "warning", msg, data={"rate_hz": rate, "looks_like": unit, "rate_if_hz": true_rate})
+    msg = (f"sample rate {rate:.3g} Hz, above any IMU's ({hi:g} Hz): the timestamps are probably not in seconds "
+           f"(median step {med:.3g}); every tau and so every noise term would be wrong")
+    return Check("time_units", "warning", msg, data={"rate_hz": rate, "looks_like": None})
+
+
 def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
     """Rate, break points and duplicate rows from the timestamps."""
     n = len(t)
@@ -100,6 +123,8 @@ def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
     jitter = float(np.std(reg) / med) if reg.size > 1 else 0.0
     msg = f"sample rate {rate:.6g} Hz from {n} timestamps (median interval {med * 1e3:.6g} ms, jitter {100 * jitter:.2g} %)"
     checks.append(Check("rate", "info", msg, data={"rate_hz": rate, "jitter": jitter}))
+    if not (RATE_RANGE_HZ[0] <= rate <= RATE_RANGE_HZ[1]):
+        checks.append(_time_unit_suspect(rate, med))
     if jitter > 0.05:
         checks.append(Check("jitter", "warning",
                             f"sample intervals vary by {100 * jitter:.2g} % (rms): the Allan deviation assumes uniform sampling",

@@ -91,3 +91,25 @@ def test_a_real_analysis_of_samples_in_g_is_refused(tmp_path, capsys):
     capsys.readouterr()
     assert main(["export", str(res), "-f", "openvins"]) == 2
     assert "samples look like g" in capsys.readouterr().err
+
+
+def test_timestamps_in_milliseconds_refuse_too(tmp_path, capsys):
+    import numpy as np
+
+    rng = np.random.default_rng(6)
+    n = 30_000
+    cols = [np.arange(n) * 10.0] + [1e-3 * 10 * rng.standard_normal(n) for _ in range(3)]  # t in ms, 100 Hz
+    cols += [2e-3 * 10 * rng.standard_normal(n) + g for g in (0.0, 0.0, 9.80665)]
+    csv = tmp_path / "ms.csv"
+    np.savetxt(csv, np.column_stack(cols), delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="", fmt="%.9g")
+    res = tmp_path / "ms.json"
+    assert main(["analyze", str(csv), "--json", str(res), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(res), "-f", "kalibr", "--missing", "bound"]) == 2
+    assert "looks like ms, not seconds" in capsys.readouterr().err
+    # read with its time unit, the same file exports the truth (N = 1e-3 on the gyros)
+    assert main(["analyze", str(csv), "--format", "generic-csv", "--json", str(res), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["export", str(res), "-f", "kalibr", "--missing", "bound"]) == 0
+    doc = yaml.safe_load(capsys.readouterr().out)
+    assert doc["update_rate"] == 100.0 and doc["gyroscope_noise_density"] == pytest.approx(1e-3, rel=0.1)

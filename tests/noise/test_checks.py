@@ -264,3 +264,26 @@ def test_what_a_reader_inferred_is_reported(tmp_path):
     assert "gx = wx" in read_as[0].message and "gyro_unit = rad/s (assumed" in read_as[0].message
     assert "accel_units" not in codes(p.checks)  # converted from g by the column names' unit
     assert "read_as" not in codes(checks.prepare(rec).checks)  # nothing guessed, nothing said
+
+
+@pytest.mark.parametrize("unit, scale", [("ms", 1e3), ("us", 1e6), ("ns", 1e9), (None, 1.0), ("fast", 1e-4)])
+def test_timestamps_in_another_unit_than_seconds_are_flagged(unit, scale):
+    """Timestamps in ms (us, ns) read as seconds make every tau 1e3 (1e6, 1e9) times too long: N
+    comes out sqrt(1e3) = 31.6 times too large. No IMU samples below 1 Hz or above 100 kHz."""
+    rec = static_recording(60, RATE, seed=6)
+    p = checks.prepare(Recording(rec.t * scale, rec.data, rec.channels))
+    found = [c for c in p.checks if c.code == "time_units"]
+    if unit is None:
+        assert not found
+        return
+    assert len(found) == 1 and found[0].severity == "warning", [c.message for c in p.checks]
+    if unit == "fast":
+        assert "above any IMU's" in found[0].message and found[0].data["looks_like"] is None
+        return
+    assert found[0].data["looks_like"] == unit and found[0].data["rate_if_hz"] == pytest.approx(RATE)
+    assert f"time_unit={unit}" in found[0].message and f"N comes out {scale ** 0.5:.3g}x" in found[0].message
+
+
+def test_one_hertz_is_an_imu_rate():
+    rec = static_recording(2000, 1.0, seed=7)
+    assert "time_units" not in codes(checks.prepare(rec).checks)
