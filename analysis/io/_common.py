@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.errors import InputError
-from analysis.types import CHANNELS, Recording
+from analysis.types import ACCEL_CHANNELS, CHANNELS, GYRO_CHANNELS, Recording
 
 #: Leading bytes of file kinds we recognise, with a human description and the reader that takes it
 #: (None: a kind no reader takes, named in the error message).
@@ -203,3 +203,44 @@ def fortran_columns(cols: list[np.ndarray], n: int, dtype=np.float64) -> np.ndar
     for j, c in enumerate(cols):
         out[:, j] = c
     return out
+
+
+#: reader options that state the units of files with none of their own (imunoise CSV, npy,
+#: npz, Parquet): ``gyro_unit`` one of :data:`analysis.si.GYRO_UNITS`, ``accel_unit`` one of
+#: :data:`analysis.si.ACCEL_UNITS` (g-based ones with standard gravity)
+UNIT_OPTIONS = ("gyro_unit", "accel_unit")
+
+
+def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str | None = None) -> Recording:
+    """``rec`` with samples given in ``gyro_unit`` / ``accel_unit`` converted to SI.
+
+    Where the data are writable float64 (a reader's own buffer) they are scaled in place, keeping
+    their layout; a read-only memory map is copied first. ``meta["units"]`` records what was
+    converted. None for both returns ``rec`` unchanged.
+    """
+    import dataclasses
+
+    from analysis.si import ACCEL_UNITS, GYRO_UNITS
+
+    factors = {}
+    for sensor, opt, table in (("gyro", gyro_unit, GYRO_UNITS), ("accel", accel_unit, ACCEL_UNITS)):
+        if opt is None:
+            continue
+        u = str(opt).strip().replace(" ", "").replace("µ", "u").replace("°", "deg")
+        u = {"m/s2": "m/s^2", "rad/sec": "rad/s", "deg/sec": "deg/s"}.get(u, u)
+        if u not in table:
+            raise InputError(path, f"unknown {sensor} unit {opt!r} ({sensor}_unit); use one of {', '.join(table)}")
+        factors[sensor] = (u, table[u])
+    if not factors:
+        return rec
+    cols = [(j, factors[s][1]) for j, c in enumerate(rec.channels)
+            for s in [("gyro" if c in GYRO_CHANNELS else "accel" if c in ACCEL_CHANNELS else None)]
+            if s in factors and factors[s][1] != 1.0]
+    data = rec.data
+    if cols and not (data.flags.writeable and data.dtype == np.float64):
+        data = np.array(data, dtype=np.float64, order="F")
+    for j, f in cols:
+        data[:, j] *= f
+    meta = dict(rec.meta)
+    meta["units"] = {**(meta.get("units") or {}), **{s: u for s, (u, _) in factors.items()}}
+    return dataclasses.replace(rec, data=data, meta=meta)

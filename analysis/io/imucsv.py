@@ -42,8 +42,9 @@ def sniff(path) -> bool:
     return "t" in cols and any(c in cols for c in CHANNELS)
 
 
-#: imunoise CSV has no reader options (its header says everything)
-OPTIONS = ()
+#: imunoise CSV is SI by definition; a file written by hand in other units may say so
+#: (``gyro_unit``, ``accel_unit``: :func:`analysis.io._common.in_units`)
+OPTIONS = _common.UNIT_OPTIONS
 
 
 def read(path, *, progress=None, **options) -> Recording:
@@ -55,7 +56,8 @@ def read(path, *, progress=None, **options) -> Recording:
     progress : callable, optional
         ``progress(fraction, message)`` as the file is read.
     **options
-        None are taken (``analysis.io.read`` refuses any; ``OPTIONS``).
+        ``gyro_unit`` (e.g. ``deg/s``), ``accel_unit`` (e.g. ``g``): the units of a file written
+        in other than SI, converted on reading; nothing else (``OPTIONS``).
 
     Returns
     -------
@@ -94,8 +96,9 @@ def read(path, *, progress=None, **options) -> Recording:
     if len(t) == 0:
         raise InputError(path, "header only: no samples")
     _common.check_time(path, t, first_line=header_line_no + 1)
-    return _common.recording(path, NAME, t, arrays["data"], channels, arrays.get("temp"),
-                             ignored_columns=ignored or None)
+    rec = _common.recording(path, NAME, t, arrays["data"], channels, arrays.get("temp"),
+                            ignored_columns=ignored or None)
+    return _common.in_units(path, rec, options.get("gyro_unit"), options.get("accel_unit"))
 
 
 def _is_number(s: str) -> bool:

@@ -25,7 +25,8 @@ def sniff(path) -> bool:
     return _common.head(path, 6) == MAGIC
 
 
-def read(path, *, channels=None, mmap: bool = True, **_) -> Recording:
+def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None, accel_unit: str | None = None,
+         **_) -> Recording:
     """Read an ``.npy`` recording (see the module docstring for the layout).
 
     Parameters
@@ -35,6 +36,9 @@ def read(path, *, channels=None, mmap: bool = True, **_) -> Recording:
         (``"gx,gy,gz"``, as ``imunoise analyze -O channels=gx,gy,gz`` passes it).
     mmap : bool
         Memory-map the file (default) instead of loading it.
+    gyro_unit, accel_unit : str, optional
+        Units of the samples when not SI (``deg/s``, ``g``, ...): converted (a copy of a
+        memory-mapped file).
     """
     p = _common.check_file(path)
     if not sniff(p):
@@ -96,7 +100,8 @@ def read(path, *, channels=None, mmap: bool = True, **_) -> Recording:
         data = arr[:, cols]
     if data.dtype != np.float64:
         data = data.astype(np.float64)
-    return _common.recording(path, NAME, t, data, names, temp, shape=list(arr.shape), dtype=str(arr.dtype))
+    rec = _common.recording(path, NAME, t, data, names, temp, shape=list(arr.shape), dtype=str(arr.dtype))
+    return _common.in_units(path, rec, gyro_unit, accel_unit)
 
 
 def write(rec: Recording, path, **_) -> None:

@@ -37,8 +37,11 @@ def sniff(path) -> bool:
         return False
 
 
-def read(path, *, rate_hz: float | None = None, **_) -> Recording:
-    """Read an ``.npz`` recording (layouts in the module docstring); ``rate_hz`` when it has no time."""
+def read(path, *, rate_hz: float | None = None, gyro_unit: str | None = None, accel_unit: str | None = None,
+         **_) -> Recording:
+    """Read an ``.npz`` recording (layouts in the module docstring); ``rate_hz`` when it has no time;
+    ``gyro_unit`` / ``accel_unit`` (``deg/s``, ``g``, ...) for samples not in SI whose array names
+    do not say their unit."""
     p = _common.check_file(path)
     if not sniff(p):
         what = _common.magic_kind(_common.head(p))
@@ -48,7 +51,12 @@ def read(path, *, rate_hz: float | None = None, **_) -> Recording:
             arrays = {k: z[k] for k in z.files}
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
         raise InputError(path, f"unreadable .npz archive: {' '.join(str(e).split())[:150]}") from None
-    return from_named(path, arrays, NAME, rate_hz)
+    stated = {UNIT_KEYS[k.lower()][0]: k for k in arrays if k.lower() in UNIT_KEYS}
+    for sensor, opt in (("gyro", gyro_unit), ("accel", accel_unit)):
+        if opt is not None and sensor in stated:
+            raise InputError(path, f"{sensor}_unit={opt} given, but the array {stated[sensor]!r} states its unit "
+                                   "in its name (converted already); drop the option")
+    return _common.in_units(path, from_named(path, arrays, NAME, rate_hz), gyro_unit, accel_unit)
 
 
 #: per-sensor array names with units -> (sensor, factor to SI)

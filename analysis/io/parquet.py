@@ -39,7 +39,9 @@ def sniff(path) -> bool:
     return _common.head(path, 4) == MAGIC
 
 
-def read(path, *, _row_groups=None, **_) -> Recording:
+def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, _row_groups=None, **_) -> Recording:
+    """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` (``deg/s``, ``g``, ...) when its
+    samples are not SI (converted in place, keeping the layout)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -147,7 +149,8 @@ def read(path, *, _row_groups=None, **_) -> Recording:
             meta["file_meta"] = json.loads(kv[b"imunoise"])
         except ValueError:
             pass
-    return _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
+    rec = _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
+    return _common.in_units(path, rec, gyro_unit, accel_unit)
 
 
 class _Populate:

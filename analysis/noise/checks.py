@@ -577,7 +577,8 @@ def prepare(
                                 f"the accelerometers read {gm:.4g} m/s^2 at rest, where gravity gives {units.G0:.4g}: "
                                 f"the samples look like {unit}, not m/s^2, and every accelerometer term would come out "
                                 f"{1.0 / (units.G0 * G_UNITS[unit]):.3g} times its true value "
-                                f"(for a generic CSV give accel_unit={unit}, e.g. -O accel_unit={unit})",
+                                f"(give the reader the unit, -O accel_unit={unit}: the imunoise CSV, generic CSV, npy, npz and "
+                                "Parquet readers take it)",
                                 data={"norm": gm, "looks_like": unit}))
     if len(acc) == 3 and ws.shape[0] >= 100:
         bm, _ = _blocks_from_windows(ws[:, acc], wref[acc], L, 100)
