@@ -159,6 +159,14 @@ def _channel(name, x_res, prep, n_phase, rate, options) -> dict:
             "lines": [dict(ln, fitted_avar_coef=_f(fit.extra.get(f"line{k}")))
                       for k, ln in enumerate(lines) if f"line{k}" in fit.extra],
         })
+        if not fit.correlated:
+            fitinfo["method"] = ("log-space least squares with independent errors (the fit with the model covariance "
+                                 "between taus left the curve), NNLS, profile likelihood")
+            ch_checks.append(_checks.Check(
+                "fit_independent", "warning",
+                "the model misfits so badly that the fit with its correlation between taus left the measured curve "
+                f"(mean squared standardized residual {fit.correlated_z2:.3g}); fitted with independent errors "
+                "instead, whose intervals ignore that correlation and may be too narrow", name, {"correlated_z2": fit.correlated_z2}))
         if fit.excluded_short:
             ch_checks.append(_checks.Check(
                 "short_taus", "info",

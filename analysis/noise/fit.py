@@ -116,6 +116,10 @@ class NoiseFit:
     _extra_fn: dict = field(default_factory=dict, repr=False)
     zscore: np.ndarray | None = None  # standardized (cube-root) residual of each fitted point
     excluded_short: int = 0  # shortest taus left out because the model cannot describe them
+    #: False when the fit treats the taus as independent (:func:`fit_avar`: the correlated fit of
+    #: a badly misfitting model left the curve); ``correlated_z2``: that fit's mean z^2
+    correlated: bool = True
+    correlated_z2: float | None = None
 
     def avar(self, tau) -> np.ndarray:
         """Best-fit model Allan variance at ``tau`` (s)."""
@@ -360,7 +364,35 @@ def fit_avar(
             f"too few Allan-variance points to fit ({len(sel)}); the recording is too short or constant"
         )
     tau, s, m = tau[sel], s[sel], m[sel]
-    fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra)
+    fit = _fit_trimmed(tau, s, m, n_phase, rate_hz, terms, confidence, extra, trim_short, False)
+    if fit.p_value < MISFIT_P and fit.zscore is not None:
+        # The correlation between taus comes from the model itself. When the model misfits this
+        # badly, that correlation is wrong, and a correlated least-squares fit can leave the data
+        # altogether (a known property of GLS with strongly correlated errors, Peelle's pertinent
+        # puzzle): on 200 s of a coarsely quantised ADIS16405 gyro it sat 2-8x above the curve
+        # at every tau past 0.3 s, B 8x the slope reading. A fit with independent errors must
+        # describe every point; it is kept when the correlated fit's points lie off by more than
+        # two standard deviations on average (mean z^2 over OFF_THE_CURVE_Z2) and the independent
+        # fit's residuals are much smaller (by LEFT_THE_CURVE), and says so.
+        alt = _fit_trimmed(tau, s, m, n_phase, rate_hz, terms, confidence, extra, trim_short, True)
+        z2, z2_alt = float(np.mean(fit.zscore**2)), float(np.mean(alt.zscore**2)) if alt.zscore is not None else np.inf
+        if z2 > OFF_THE_CURVE_Z2 and z2 > LEFT_THE_CURVE * z2_alt:
+            alt.correlated_z2 = z2
+            return alt
+    return fit
+
+
+#: p-value of the correlated fit below which :func:`fit_avar` also tries independent errors
+MISFIT_P = 1e-3
+#: the correlated fit's mean squared standardized residual above which it has left the curve
+OFF_THE_CURVE_Z2 = 4.0
+#: how much larger it must be than the independent fit's for that fit to replace it
+LEFT_THE_CURVE = 2.0
+
+
+def _fit_trimmed(tau, s, m, n_phase, rate_hz, terms, confidence, extra, trim_short, independent) -> NoiseFit:
+    """:func:`_fit_core`, then the short-tau trimming of :func:`fit_avar`."""
+    fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra, independent)
     if not trim_short:
         return fit
     # A real sensor's output filter (anti-aliasing, decimation) correlates neighbouring samples:
@@ -369,14 +401,14 @@ def fit_avar(
     # and its worst point lies in the shortest third, the shortest tau is left out (at most a
     # third of them).
     dropped, T0 = 0, len(tau)
-    while fit.p_value < 1e-3 and dropped < T0 // 3 and len(tau) > 6:
+    while fit.p_value < MISFIT_P and dropped < T0 // 3 and len(tau) > 6:
         z = np.abs(fit.zscore)
         worst = int(np.argmax(z))
         if not (z[worst] >= 4.0 and worst < max(2, len(z) // 3)):  # the misfit sits at the short end
             break
         tau, s, m = tau[1:], s[1:], m[1:]
         dropped += 1
-        fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra)
+        fit = _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra, independent)
     fit.excluded_short = dropped
     return fit
 
@@ -410,7 +442,7 @@ def prefetch_covariance(m, n_phase: int, rate_hz: float, max_tau_fraction: float
         avar_covariance(m[sel], int(n_phase), float(rate_hz))
 
 
-def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra) -> NoiseFit:
+def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra, independent: bool = False) -> NoiseFit:
     duration = n_phase / rate_hz
     T = len(tau)
     cov = avar_covariance(m, n_phase, rate_hz)
@@ -437,6 +469,8 @@ def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra) -> NoiseFit
             t[active] = th
             c5 = t[:5] * scale[:5] + 1e-9 * scale[:5] * active[:5]  # keeps the covariance positive definite
             nu, L = _stats(cov, c5, F_si)
+            if independent:  # the EDF of each point kept, the correlation between them dropped
+                L = np.eye(T)
             prob = _Problem(s, nu, L, Fa)
             best = None
             for st in (th, th0, np.maximum(th, 0.05)):
@@ -530,6 +564,7 @@ def _fit_core(tau, s, m, n_phase, rate_hz, terms, confidence, extra) -> NoiseFit
         extra={k: float(v) for k, v in zip(names_x, c_all[5:])},
         _extra_fn={k: extra[k] for k in names_x},
         zscore=zs,
+        correlated=not independent,
     )
 
 

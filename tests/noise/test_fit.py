@@ -146,3 +146,50 @@ def test_spectral_line_as_extra_term_keeps_b_right():
     plain = fit_avar(r.tau, r.dev**2, r.m, n + 1, RATE)
     # without the line term the fit is visibly worse
     assert plain.chi2 > f.chi2
+
+
+def _off_model(seed=0, n=20_000, q=8.727e-4):
+    """200 s at 100 Hz of white noise and bias instability (N 6.5e-4, B 2.5e-4) with a 20 Hz line of
+    1e-2 rad/s and output steps of 0.05 deg/s: the first octaves lie far off the five-term model."""
+    rng = np.random.default_rng(seed)
+    y = noise(n, RATE, N=6.5e-4, B=2.5e-4, rng=rng) + 1e-2 * np.sin(2 * np.pi * 20.0 * np.arange(n) / RATE + rng.uniform(0, 6))
+    return np.round(y / q) * q
+
+
+def test_a_correlated_fit_that_leaves_the_curve_gives_way_to_independent_errors():
+    # with the model's correlation between taus, a badly misfitting model is fitted off the data
+    # (Peelle's pertinent puzzle): here N = 0 and B 6x the truth, the curve up to 2x above the
+    # points. The fit with independent errors describes the points, and is the one reported.
+    from analysis.noise import fit as F
+
+    y = _off_model()
+    r = oadev(y, RATE, "freq", "octave")
+    sel = F._fitted_points(r.m, np.ones(len(r.m), bool), len(y) + 1, F.MAX_TAU_FRACTION)
+    args = (r.tau[sel], r.dev[sel] ** 2, r.m[sel], len(y) + 1, RATE, F.TERMS, 0.95, None, True)
+    corr = F._fit_trimmed(*args, False)
+    assert corr.p_value < 1e-10 and (corr.terms["B"].value or 0) > 4 * 2.5e-4  # the failure, as it was
+    f = fit_avar(r.tau, r.dev**2, r.m, len(y) + 1, RATE)
+    assert not f.correlated and f.correlated_z2 == pytest.approx(np.mean(corr.zscore**2))
+    assert f.terms["N"].value == pytest.approx(6.5e-4, rel=0.1)
+    assert f.terms["B"].value == pytest.approx(2.5e-4, rel=0.3)
+    ratio = f.adev(f.tau) / np.sqrt(r.dev[sel][f.excluded_short:f.excluded_short + len(f.tau)] ** 2)
+    assert np.all((ratio > 0.8) & (ratio < 1.25)), ratio
+
+
+def test_data_that_follow_the_model_keep_the_correlated_fit():
+    for seed in range(40):
+        y = noise(20_000, RATE, N=6.5e-4, B=2.5e-4, K=1e-5, rng=500 + seed)
+        r = oadev(y, RATE, "freq", "octave")
+        assert fit_avar(r.tau, r.dev**2, r.m, len(y) + 1, RATE).correlated, seed
+
+
+def test_the_pipeline_says_when_it_fitted_with_independent_errors():
+    from analysis.pipeline import analyze
+    from analysis.types import Recording
+
+    y = _off_model()
+    rec = Recording(t=np.arange(len(y)) / RATE, data=y[:, None], channels=("gz",))
+    ch = analyze(rec, fit_lines=False)["channels"]["gz"]
+    assert "independent errors" in ch["fit"]["method"]
+    warned = [c for c in ch["checks"] if c["code"] == "fit_independent"]
+    assert warned and warned[0]["severity"] == "warning" and "left the measured curve" in warned[0]["message"]
