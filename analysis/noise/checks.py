@@ -81,6 +81,36 @@ def _fmt_t(x: float) -> str:
 # --------------------------------------------------------------------------- timestamps
 
 
+#: a tilt turns the mean specific force without changing its length; a drift of the three
+#: accelerometer biases changes its length about as much as its direction. Below this ratio of
+#: the length's spread to the direction's (per transverse axis), the movement is read as a tilt
+TILT_RADIAL_RATIO = 0.15  # bias drift of the adis16448 preset: 0.22-1.7 over 72 seeds; a 2-deg tilt: 0.06
+
+
+def _tilt_or_drift(bm: np.ndarray, g: np.ndarray, u: np.ndarray, tilt: float) -> Check:
+    """The check for a mean specific force whose direction moves by ``tilt`` deg over the blocks
+    (``bm`` (k, 3) block means, ``g`` their lengths, ``u`` their directions): a warning that the
+    IMU was not static when the length stays put, else an info line that the accelerometer biases
+    drift (bias instability and random walk, which the fit measures; the simulator's adis16448
+    preset, K = 3e-3 m/s^3/sqrt(Hz), moves the direction by ~3 deg in 2 h)."""
+    u0 = u.mean(axis=0)
+    u0 /= np.linalg.norm(u0)
+    radial = float(np.std(bm @ u0))
+    across = bm - np.outer(bm @ u0, u0)
+    transverse = float(np.sqrt(np.sum(np.var(across, axis=0)) / 2.0))  # per transverse axis
+    ratio = radial / transverse if transverse > 0 else 0.0
+    data = {"tilt_deg": tilt, "radial_sd": radial, "transverse_sd": transverse}
+    if ratio < TILT_RADIAL_RATIO:
+        return Check("not_static", "warning",
+                     f"not static: the gravity direction moves by up to {tilt:.3g} deg during the recording while "
+                     f"its magnitude stays within {radial:.2g} m/s^2 (sd): a tilt, or a drift of the horizontal "
+                     "accelerometers' biases alone", data=data)
+    return Check("accel_drift", "info",
+                 f"the mean specific force turns by up to {tilt:.3g} deg and its magnitude changes with it (sd "
+                 f"{radial:.2g} m/s^2 along gravity, {transverse:.2g} across; a tilt would leave the magnitude "
+                 "still): accelerometer bias drift, which the fit measures as B and K, not a tilt", data=data)
+
+
 def _time_unit_suspect(rate: float, med: float) -> Check:
     """The warning for a sample rate no IMU has: read in seconds, timestamps in ms, us or ns make
     every tau 1e3-1e9 times too long, so N comes out sqrt(f) times and K 1/sqrt(f) times its true
@@ -590,9 +620,7 @@ def prepare(
             checks.append(Check("gravity", "info", f"mean specific force {gm:.5g} m/s^2 ({gm / units.G0:.4g} g)",
                                 data={"norm": gm}))
             if tilt > 1.0:
-                checks.append(Check("not_static", "warning",
-                                    f"not static: the gravity direction moves by up to {tilt:.3g} deg during the recording",
-                                    data={"tilt_deg": tilt}))
+                checks.append(_tilt_or_drift(bm, g, u, tilt))
     if rec.temp is not None and np.isfinite(rec.temp).any():
         tt = rec.temp[np.isfinite(rec.temp)]
         span = float(tt.max() - tt.min())

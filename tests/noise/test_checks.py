@@ -287,3 +287,22 @@ def test_timestamps_in_another_unit_than_seconds_are_flagged(unit, scale):
 def test_one_hertz_is_an_imu_rate():
     rec = static_recording(2000, 1.0, seed=7)
     assert "time_units" not in codes(checks.prepare(rec).checks)
+
+
+def test_accelerometer_bias_drift_is_not_called_a_tilt():
+    """The adis16448 preset's accelerometer random walk (K = 3e-3 m/s^3/sqrt(Hz)) turns the mean
+    specific force by 2-5 deg in two hours, and changes its length as much: bias drift, reported as
+    info; a slow 2-degree tilt keeps the length and is a warning."""
+    for seed in (3, 11):
+        rec = static_recording(7200, 10.0, "adis16448", seed=seed)
+        p = checks.prepare(rec)
+        assert "not_static" not in codes(p.checks), [c.message for c in p.checks]
+        drift = [c for c in p.checks if c.code == "accel_drift"]
+        assert drift and drift[0].severity == "info" and drift[0].data["tilt_deg"] > 1.0
+    rec = static_recording(7200, 10.0, "bmi088", seed=1)
+    d = rec.data.copy()
+    a = np.radians(2.0) * np.arange(len(d)) / len(d)
+    iy, iz = rec.channels.index("ay"), rec.channels.index("az")
+    d[:, iy], d[:, iz] = d[:, iy] * np.cos(a) - d[:, iz] * np.sin(a), d[:, iy] * np.sin(a) + d[:, iz] * np.cos(a)
+    tilt = [c for c in checks.prepare(Recording(rec.t, d, rec.channels)).checks if c.code == "not_static"]
+    assert tilt and tilt[0].severity == "warning" and tilt[0].data["tilt_deg"] == pytest.approx(2.0, abs=0.3)
