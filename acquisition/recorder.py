@@ -113,6 +113,7 @@ class Recorder:
         self._connected = False
         self._ever_connected = False
         self._port_error = None  # why the port could not be opened, while it cannot
+        self._rate_noted = False  # the rate_mismatch event is stored once
         self._port_path = None
         self._temperature = math.nan
         self._session = {"reconnects": 0, "disconnects": 0, "stall_reopens": 0}
@@ -173,6 +174,11 @@ class Recorder:
         return self._error
 
     @property
+    def rate_note(self) -> str | None:
+        """Why the configured rate was replaced by the measured one (None if it was not)."""
+        return self._tb.rate_note if self._tb else None
+
+    @property
     def port_error(self) -> str | None:
         """Why the port cannot be opened, while it cannot (None once it is open)."""
         return self._port_error
@@ -210,6 +216,7 @@ class Recorder:
             "error": self._error,
             "ever_connected": self._ever_connected,
             "port_error": self._port_error,
+            "rate_note": self.rate_note,
             "last": {"t": sp[:, 0].tolist(), **{c: sp[:, i + 1].tolist() for i, c in
                                                 enumerate(("gx", "gy", "gz", "ax", "ay", "az"))}},
         }
@@ -408,7 +415,12 @@ class Recorder:
         sp = np.concatenate([self._spark, block])[-self._spark_points:] if len(self._spark) else block[-self._spark_points:]
         self._spark = sp
         gaps = self._tb.pop_gaps()
+        note = self._tb.rate_note
         with self._qlock:
+            if note and not self._rate_noted:
+                self._rate_noted = True
+                self._queue.append({"_event": "rate_mismatch", "configured_hz": self.device.rate_hz,
+                                    "measured_hz": self._tb.rate_hz, "message": note})
             self._queue.append(rows)
             for g in gaps:
                 self._queue.append({"_event": "gap", **g})

@@ -18,7 +18,11 @@ Host clock (no device time: VectorNav ASCII, plain CSV)
     slope between the least-late points of the oldest and newest of up to 64 windows (10 s
     each once warm), so its error shrinks like (latency jitter) / (baseline). Without a
     configured rate the first half second of samples is held back to estimate it (``WARMUP_S``;
-    it counts against the 1 s a crash may lose).
+    it counts against the 1 s a crash may lose); with one it is held back too, to check it: a
+    configured rate off by more than ``RATE_TOLERANCE`` from the measured one is replaced by
+    the measurement (a wrong ``--rate`` spaced the samples wrongly until the windows caught up,
+    and a 10x one put the first batch seconds before the run began), and :attr:`rate_note`
+    says so.
 
 Missing samples, in order of preference: a packet counter (wrap-around aware), the device time
 step (``round(dt * rate) - 1``), and for the host clock a lateness above ``gap_threshold_s``
@@ -68,6 +72,10 @@ class Timebase:
     #: the windows); held samples are not yet on disk, so this, the look-ahead, the batching and
     #: the recorder's flush interval together must stay under the 1 s loss bound of a crash
     WARMUP_S = 0.5
+    #: a configured rate this far (relative) from the first measurement is not the device's (the
+    #: half-second estimate from arrival times is good to a few % with 20 ms of USB batching;
+    #: the mistakes this is for are 2x and 10x: 100 for 200 Hz, 200 for 2000)
+    RATE_TOLERANCE = 0.25
 
     def __init__(self, *, nominal_rate_hz=None, device_time_wrap=None, counter_bits=None,
                  gap_threshold_s: float = 0.25, max_device_jump_s: float = 60.0,
@@ -90,6 +98,9 @@ class Timebase:
         self._restart = math.isfinite(self.last_t)
         self._restart_rate = float(restart_rate_hz) if restart_rate_hz and restart_rate_hz > 0 else None
         self._restart_wait = None  # (t0, t1, index in gaps): waiting for a rate to count it
+        #: why the configured rate was replaced by the measured one (None while it was not)
+        self.rate_note: str | None = None
+        self._rate_checked = self.nominal is None
         self.new_connection(first=True)
 
     # ---------------------------------------------------------------------------------------
@@ -126,7 +137,7 @@ class Timebase:
 
     def tick(self, h: float):
         """Nothing arrived until ``h``: let out held batches older than the look-ahead."""
-        if not self._pending or self.rate is None:
+        if not self._pending or self.rate is None or not self._rate_checked:
             return np.empty((0, 9)), np.empty(0), np.empty(0)
         return self._drain_pending(h - self.lookahead_s)
 
@@ -135,6 +146,11 @@ class Timebase:
         a run, with the best rate available; same return as :meth:`process`."""
         if not self._pending:
             return np.empty((0, 9)), np.empty(0), np.empty(0)
+        if not self._rate_checked and self._mode == "host":
+            measured = self._warm_up(force=True, estimate_only=True)
+            if measured is not None:
+                self._check_nominal(measured, "the arrival times")
+            self._rate_checked = True
         if self.rate is None and not self._warm_up(force=True):
             self.rate = 100.0  # a single sample: any spacing will do
         return self._drain_pending(np.inf)
@@ -180,9 +196,23 @@ class Timebase:
             t = self._device(vals, h)
             return vals, t, np.full(len(vals), h)
         self._pending.append((vals, h, extra))
+        if not self._rate_checked:
+            # a configured rate: hold the first half second too, and check it against the arrivals
+            measured = self._warm_up(estimate_only=True)
+            if measured is None:
+                return vals[:0], np.empty(0), np.empty(0)
+            self._check_nominal(measured, "the arrival times")
         if self.rate is None and not self._warm_up():
             return vals[:0], np.empty(0), np.empty(0)
         return self._drain_pending(h - self.lookahead_s)
+
+    def _check_nominal(self, measured: float, how: str) -> None:
+        """Keep the configured rate if ``measured`` agrees with it, else take the measurement."""
+        self._rate_checked = True
+        if measured > 0 and abs(measured / self.nominal - 1.0) > self.RATE_TOLERANCE:
+            self.rate_note = (f"the configured rate {self.nominal:g} Hz is not the device's: {measured:.4g} Hz from "
+                              f"{how}; using the measured rate")
+            self.rate = float(measured)
 
     def _drain_pending(self, until: float):
         """Timestamp the held batches received up to ``until``, each with the later ones as
@@ -334,6 +364,10 @@ class Timebase:
         """Count the samples missing before each of ``dev`` (steps ``dd`` from the previous)."""
         if len(dd) == 0:
             return
+        if not self._rate_checked:  # a configured rate against the device's own sample spacing
+            pos = dd[dd > 0]
+            if len(pos):
+                self._check_nominal(1.0 / float(np.median(pos)), "the device's sample times")
         if self.rate is None:
             pos = dd[dd > 0]
             if len(pos):
@@ -352,8 +386,15 @@ class Timebase:
         self._conn_k += int(len(dd) + miss.sum())
 
     # -- host clock -----------------------------------------------------------------------------
-    def _warm_up(self, force: bool = False) -> bool:
-        """Estimate the rate from the held-back batches; True once it is known."""
+    def _warm_up(self, force: bool = False, estimate_only: bool = False):
+        """Estimate the rate from the held-back batches; True once it is known (with
+        ``estimate_only``: the estimate, or None while there is none, ``self.rate`` untouched)."""
+        if estimate_only:
+            keep, self.rate = self.rate, None
+            try:
+                return self.rate if self._warm_up(force) else None
+            finally:
+                self.rate = keep
         n = np.array([len(p[0]) + (0 if p[2] is None else int(p[2].sum())) for p in self._pending])
         h = np.array([p[1] for p in self._pending])
         k = np.cumsum(n) - 1  # index of each batch's last sample

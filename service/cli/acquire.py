@@ -145,6 +145,7 @@ def run(args) -> int:
         every = args.status_every
         waited = 0.0
         said = {}  # recorder -> the port error last printed (once per outage, not per retry)
+        noted = {}  # recorder -> the rate warning printed (once)
         while not stop.is_set() and any(not r.wait(0) for r in recorders):
             stop.wait(0.2)
             waited += 0.2
@@ -154,6 +155,10 @@ def run(args) -> int:
                     print(f"imunoise: {r.device.label}: cannot open {r.device.port}: {why}; retrying",
                           file=sys.stderr, flush=True)
                 said[r] = why
+                note = r.rate_note
+                if note and noted.get(r) != note:
+                    print(f"imunoise: {r.device.label}: warning: {note}", file=sys.stderr, flush=True)
+                    noted[r] = note
             if every and waited >= every:
                 waited = 0.0
                 for r in recorders:

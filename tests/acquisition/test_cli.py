@@ -140,6 +140,28 @@ def test_sigterm_flushes_and_exits_0(sims, tmp_path):
     assert "imunoise: " in err and "Traceback" not in err
 
 
+def test_a_wrong_rate_is_replaced_by_the_measured_one_and_said(sims, tmp_path):
+    # a 200 Hz VectorNav (host clock) recorded with --rate 100: the samples keep the device's
+    # spacing from the first one, no gap is counted, and stderr and events.jsonl say what was done
+    sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=30.0, wait_for_reader=True)
+    run = tmp_path / "run"
+    p = popen(acquire_cmd("--port", sim.path, "--protocol", "vectornav", "--run-dir", run, "--rate", 100,
+                          "--duration", 4, "--status-every", 0))
+    assert wait_for(lambda: (run / "manifest.json").exists(), 20)
+    sim.start()
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 0, err
+    assert "warning: the configured rate 100 Hz is not the device's" in err and err.count("configured rate") == 1
+    events = [json.loads(x) for x in (run / "events.jsonl").read_text().splitlines()]
+    mism = [e for e in events if e["event"] == "rate_mismatch"]
+    assert len(mism) == 1 and mism[0]["configured_hz"] == 100 and abs(mism[0]["measured_hz"] - RATE) < 0.1 * RATE
+    man = manifest(run)
+    assert man.get("gaps_total", 0) == 0 and man["counters"]["samples_missing"] == 0
+    t = aio.read(run).t
+    d = np.diff(t)
+    assert t[0] >= 0 and (d > 0).all() and d.max() < 3 / RATE and np.median(d) == pytest.approx(1 / RATE, rel=0.02)
+
+
 def test_six_devices_from_a_config_file(sims, tmp_path):
     kinds = [("csv", {}), ("vectornav", {}), ("xsens", {}), ("mip", {}), ("mavlink", {}),
              ("vectornav", {"vn_crc": True})]

@@ -263,3 +263,36 @@ def test_a_counter_gap_inside_the_first_batch_is_counted():
     tb.process(v, 1.0)
     tb.release()
     assert tb.samples_missing == 1 and tb.pop_gaps() == []
+
+@pytest.mark.parametrize("nominal", [100.0, 400.0, 2000.0, 20.0])
+def test_a_wrong_configured_rate_is_replaced_by_the_measured_one(nominal):
+    # a 200 Hz device configured as 100 (or 2000) Hz: the samples were spaced at the wrong rate
+    # until the windows caught up (interleaved 10 and 2.5 ms steps, a gap count in the analysis),
+    # and at 10x the first batch landed seconds before the run began
+    tb = Timebase(nominal_rate_hz=nominal)
+    t, k, ts = stream(tb, dur=20)
+    assert len(t) == len(ts) and (k == np.arange(len(ts))).all()
+    assert tb.rate_note and f"the configured rate {nominal:g} Hz is not the device's" in tb.rate_note
+    d = np.diff(t)
+    assert (d > 0).all() and t[0] >= 0
+    assert d.max() < 3 / 200 and d.min() > 0.25 / 200  # no clumps, no stretches: the device's spacing
+    err = (t - ts) - np.mean(t - ts)
+    assert np.max(np.abs(err)) < 0.03
+    assert tb.samples_missing == 0 and tb.gaps == []
+
+
+@pytest.mark.parametrize("nominal", [190.0, 200.0, 210.0])
+def test_a_configured_rate_near_the_measured_one_is_kept(nominal):
+    tb = Timebase(nominal_rate_hz=nominal)
+    t, k, ts = stream(tb, dur=20)
+    assert tb.rate_note is None and len(t) == len(ts)
+    assert tb.samples_missing == 0
+
+
+def test_a_wrong_configured_rate_on_a_device_clock_counts_no_false_gaps():
+    # device times 5 ms apart, configured as 400 Hz: each step looked like a missing sample
+    tb = Timebase(nominal_rate_hz=400.0)
+    t, k, ts = stream(tb, dur=20, dev=True)
+    assert tb.rate_note and "from the device's sample times" in tb.rate_note
+    assert tb.samples_missing == 0 and tb.gaps == []
+    assert tb.rate == pytest.approx(200, rel=1e-3) and len(t) == len(ts)
