@@ -191,8 +191,12 @@ def check_options(path, fmt: str, options: dict) -> dict:
     takes = reader_options(fmt)
     unknown = sorted(set(options) - set(takes) - {"progress"})
     if unknown:
+        hint = ""
+        if fmt == "csv" and set(unknown) <= set(reader_options("generic-csv")):
+            # a CSV read as imunoise CSV (its header has t, gx, ...) with options of the generic reader
+            hint = " (they are options of the generic CSV reader: add --format generic-csv)"
         raise InputError(path, f"the {fmt} reader has no option {', '.join(unknown)}; "
-                               + (f"it takes: {', '.join(takes)}" if takes else "it takes none"))
+                               + (f"it takes: {', '.join(takes)}" if takes else "it takes none") + hint)
     kinds = _option_kinds(fmt)
     return {k: (_option_value(path, fmt, k, v, kinds[k]) if k in kinds else v) for k, v in options.items()}
 

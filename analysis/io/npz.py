@@ -45,6 +45,8 @@ def read(path, *, rate_hz: float | None = None, gyro_unit: str | None = None, ac
     p = _common.check_file(path)
     if not sniff(p):
         what = _common.magic_kind(_common.head(p))
+        if what and what[0].startswith("a ZIP archive"):
+            what = ("a ZIP archive with no .npy member, or one cut short",)
         raise InputError(path, f"not a NumPy .npz archive ({what[0] if what else 'no ZIP signature'})")
     try:
         with np.load(p, allow_pickle=False) as z:
@@ -73,6 +75,7 @@ UNIT_KEYS = {
 def from_named(path, arrays: dict, fmt: str, rate_hz: float | None = None) -> Recording:
     """A Recording from named arrays (the layouts of the module docstring)."""
     keys = {k.lower(): k for k in arrays}
+    arrays_in = list(arrays)
     converted = {}
     for k, (sensor, factor) in UNIT_KEYS.items():
         if k in keys and sensor not in keys and sensor not in converted:
@@ -80,10 +83,15 @@ def from_named(path, arrays: dict, fmt: str, rate_hz: float | None = None) -> Re
     if converted:
         arrays = {**{k: v for k, v in arrays.items() if k.lower() not in UNIT_KEYS}, **converted}
         keys = {k.lower(): k for k in arrays}
+    found = ", ".join(arrays_in)  # the names the file holds, before any conversion
     if "t" not in keys and "t_ns" not in keys:
         r = rate_hz
+        where = "the rate_hz option"
         if r is None and "rate_hz" in keys:
             r = float(np.asarray(arrays[keys["rate_hz"]]).ravel()[0])
+            where = "the file's rate_hz"
+        if r is not None and not (np.isfinite(r) and r > 0):
+            raise InputError(path, f"{where} is {r!r}: a rate must be a positive number of samples per second")
         if r is not None:
             first = next((np.asarray(arrays[keys[k]]) for k in ("gyro", "accel", "data", *CHANNELS) if k in keys), None)
             if first is not None and r > 0:
@@ -96,7 +104,7 @@ def from_named(path, arrays: dict, fmt: str, rate_hz: float | None = None) -> Re
         tn = np.asarray(arrays[keys["t_ns"]]).astype(np.int64).ravel()
         t = (tn - tn[0]).astype(np.float64) * 1e-9 if tn.size else tn.astype(np.float64)
     else:
-        raise InputError(path, f"no time array: found {', '.join(arrays)}; expected t (s), t_ns or rate_hz plus "
+        raise InputError(path, f"no time array: found {found}; expected t (s), t_ns or rate_hz plus "
                                f"{' '.join(CHANNELS)} (or gyro/accel (n,3), or data + channels)")
     n = t.shape[0]
     cols, names = [], []

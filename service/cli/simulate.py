@@ -60,7 +60,7 @@ def register(sub) -> None:
     p.add_argument("--duration", type=finite_float, default=None, metavar="S", help="length, s (default 3600)")
     p.add_argument("--rate", type=finite_float, default=200.0, metavar="HZ", help="sample rate, Hz (default 200)")
     p.add_argument("--format", default=None, metavar="F",
-                   help="csv, parquet, npy, npz, euroc, generic-csv (default: from OUT's extension)")
+                   help="csv, parquet, npy, npz, euroc, generic-csv (default: from OUT's extension; .txt is csv)")
     p.add_argument("--seed", type=seed, default=None, help="random seed (default: a random one, kept in the truth)")
     p.add_argument("--preset", default="bmi088", metavar="NAME",
                    help="sensor preset: bmi088 (consumer MEMS), adis16448 (EuRoC), adis16405, stim300 (tactical), "
