@@ -228,10 +228,11 @@ def test_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["export", str(a), "--format", "kalibr", "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "needs the gyro" in err and "\n" not in err and not out.exists()
-    nowhere = tmp_path / "no-such-dir" / "imu.yaml"  # the message names the file asked for
+    nowhere = tmp_path / "no-such-dir" / "imu.yaml"  # the message names the option and the directory
     assert main(["export", str(bad).replace("bad", "a"), "--format", "px4", "-o", str(nowhere)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"imunoise: error: [Errno 2] No such file or directory: '{nowhere}'", err
+    assert err == (f"imunoise: error: --output {nowhere}: the directory {nowhere.parent} does not exist; "
+                   "create it or give another path"), err
 
 
 def test_bound_prefers_the_fits_own_upper_limit():

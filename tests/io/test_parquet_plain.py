@@ -342,7 +342,9 @@ def test_a_parquet_read_with_its_pages_populated_beside_it_reads_every_row(tmp_p
                         lambda self, a, b: done.append(self.array.shape) or populate(self, a, b))
     r = io.read(tmp_path / "r.parquet")
     if _memory.Deferred((4, 1 << 21)).deferred:  # the kernel has MADV_POPULATE_WRITE
-        # every row group of every channel, the small time buffer (already there) skipped
-        assert done.count((6, len(rec) + 1)) == 6 * 8 and len(done) == 6 * 8, done[:3]
+        # row groups of the channels only, the small time buffer (already there) skipped; the
+        # helper stops when the reader is done, so on a loaded machine it may not reach them all
+        # (it did 47 of 48 once in a full test run): the reader faults the rest itself
+        assert done and set(done) == {(6, len(rec) + 1)} and len(done) <= 6 * 8, done[:3]
     np.testing.assert_array_equal(r.t, rec.t)
     np.testing.assert_array_equal(r.data, rec.data)
