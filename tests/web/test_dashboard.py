@@ -222,6 +222,33 @@ def test_export_downloads(page, lab, tmp_path):
     assert r.status_code == 200 and "<html" in r.text.lower()
 
 
+def test_an_export_the_analysis_says_is_wrong_needs_the_users_word(page, lab, tmp_path):
+    # accelerometers in g: the service refuses the export (the message says why); ticking
+    # "export despite ..." downloads it, and the file says the warning was accepted
+    import numpy as np
+
+    path = write_csv(tmp_path / "in_g.csv", minutes=3, rate=100, seed=4)
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    data[:, 4:] /= 9.80665
+    np.savetxt(path, data, delimiter=",", header="t,gx,gy,gz,ax,ay,az", comments="", fmt="%.10g")
+    with lab.client() as c:
+        r = c.post("/api/v1/runs/upload", files={"file": ("in_g.csv", path.read_bytes())})
+        assert r.status_code == 201, r.text
+        aid = c.post("/api/v1/analyses", json={"run_id": r.json()["id"]}).json()["id"]
+        assert wait_analysis(c, aid)["state"] == "done"
+    open_page(page, lab, f"#/analyses/{aid}")
+    page.click("#export-buttons button[data-format=matlab]")
+    page.wait_for_selector(".msg.error:has-text('the analysis warns that its numbers are wrong')")
+    page.click("summary:has-text('Export options')")
+    box = page.get_by_label("export despite a warning that the numbers are wrong")
+    assert "samples look like g" in page.inner_text("#export-buttons ~ details")
+    box.check()
+    with page.expect_download(timeout=10000) as dl:
+        page.click("#export-buttons button[data-format=matlab]")
+    dl.value.save_as(tmp_path / "imu.m")
+    assert "[accepted: exported anyway]" in (tmp_path / "imu.m").read_text()
+
+
 def test_baseline_button_and_comparison(page, lab):
     aid = need(lab, "aid")
     open_page(page, lab, f"#/analyses/{aid}")

@@ -102,18 +102,26 @@ function exportSection(a, formats) {
   const inflate = h('input', { type: 'number', min: 0.01, step: 'any', placeholder: '1', style: { width: '6rem' } });
   const rateIn = h('input', { type: 'number', min: 0.01, step: 'any', placeholder: 'the recording\'s', style: { width: '8rem' } });
   const missing = h('select', {}, ['slope', 'bound', 'error'].map((x) => h('option', { value: x }, x)));
+  // the analysis warns that its numbers are wrong (samples in g read as m/s^2, ms read as s):
+  // the service refuses the export until the user says to go on (the file then says so)
+  const WRONG = ['accel_units', 'gyro_units', 'time_units'];
+  const wrong = ((a.result || {}).checks || []).filter((c) => WRONG.includes(c.code));
+  const accept = h('input', { type: 'checkbox', name: 'accept-warnings', checked: false });
   const opts = h('details', {}, h('summary', {}, 'Export options'),
     h('div', { class: 'form-grid' },
       field('three axes become', combine, 'axis: one value per axis (basalt, matlab, ros, json)'),
       field('inflate noise by', inflate, 'factor on every standard deviation'),
       field('filter / IMU rate (Hz)', rateIn),
-      field('a term the fit left out', missing, 'slope: use the slope reading; bound: an upper bound; error: refuse')));
+      field('a term the fit left out', missing, 'slope: use the slope reading; bound: an upper bound; error: refuse'),
+      field('export despite a warning that the numbers are wrong', accept,
+        wrong.length ? `this analysis warns: ${wrong.map((c) => c.message).join('; ')}` : 'this analysis has no such warning')));
   const query = (fmt) => {
     const q = new URLSearchParams({ format: fmt });
     if (combine.value !== 'max') q.set('combine', combine.value);
     if (inflate.value) q.set('inflate', inflate.value);
     if (rateIn.value) q.set('rate', rateIn.value);
     if (missing.value !== 'slope') q.set('missing', missing.value);
+    if (accept.checked) q.set('accept_warnings', 'true');
     return q.toString();
   };
   const buttons = formats.map((f) => h('button', {
