@@ -88,8 +88,10 @@ class Recorder:
             raise TypeError("device must be an acquisition.DeviceConfig")
         if duration_s is not None and not (float(duration_s) > 0):
             raise ValueError("duration_s must be positive")
-        if not (0 < flush_interval_s <= 0.7):
-            raise ValueError("flush_interval_s must be in (0, 0.7] s (the loss bound is 1 s)")
+        # the loss bound is 1 s: the timebase holds up to 0.5 s at the start of a run (rate
+        # check, Timebase.WARMUP_S), then the batch (0.02 s) waits for the next flush
+        if not (0 < flush_interval_s <= 0.45):
+            raise ValueError("flush_interval_s must be in (0, 0.45] s (the loss bound is 1 s)")
         if not (0 < manifest_interval_s <= 5.0):
             raise ValueError("manifest_interval_s must be in (0, 5] s")
         self.device = device

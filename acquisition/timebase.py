@@ -147,10 +147,14 @@ class Timebase:
         if not self._pending:
             return np.empty((0, 9)), np.empty(0), np.empty(0)
         if not self._rate_checked and self._mode == "host":
-            measured = self._warm_up(force=True, estimate_only=True)
+            # too short a connection to judge the configured rate by: keep it for these samples
+            # and check again on the next connection
+            measured = self._warm_up(estimate_only=True)
             if measured is not None:
                 self._check_nominal(measured, "the arrival times")
-            self._rate_checked = True
+            out = self._drain_pending(np.inf) if self.rate is not None else None
+            if out is not None:
+                return out
         if self.rate is None and not self._warm_up(force=True):
             self.rate = 100.0  # a single sample: any spacing will do
         return self._drain_pending(np.inf)
@@ -198,13 +202,37 @@ class Timebase:
         self._pending.append((vals, h, extra))
         if not self._rate_checked:
             # a configured rate: hold the first half second too, and check it against the arrivals
+            early = self._before_silence()
             measured = self._warm_up(estimate_only=True)
             if measured is None:
-                return vals[:0], np.empty(0), np.empty(0)
+                return early if early is not None else (vals[:0], np.empty(0), np.empty(0))
             self._check_nominal(measured, "the arrival times")
+            later = self._drain_pending(h - self.lookahead_s)
+            return later if early is None else tuple(np.concatenate([a, b]) for a, b in zip(early, later))
         if self.rate is None and not self._warm_up():
             return vals[:0], np.empty(0), np.empty(0)
         return self._drain_pending(h - self.lookahead_s)
+
+    def _before_silence(self):
+        """While the configured rate waits for its check: a silence among the held batches (a
+        device that boots after the port opens, a stall) would make the arrivals' rate wrong;
+        the batches before the last silence are timestamped with the configured rate, as they
+        were before this check existed, and the measurement starts again after it. Returns
+        those samples, or None."""
+        h = np.array([p[1] for p in self._pending])
+        if len(h) < 4:
+            return None
+        dh = np.diff(h)
+        # a pause: five times the usual interval between reads, or 50 ms (samples are missing, or
+        # the device was not sending; either way the arrivals around it do not give the rate)
+        thr = max(5.0 * float(np.median(dh)), 0.05)
+        cut = [i + 1 for i in np.flatnonzero(dh > thr)]
+        if not cut:
+            return None
+        keep, self._pending = self._pending[cut[-1]:], self._pending[:cut[-1]]
+        out = self._drain_pending(np.inf)
+        self._pending = keep + self._pending  # a look-ahead batch the drain left, if any
+        return out
 
     def _check_nominal(self, measured: float, how: str) -> None:
         """Keep the configured rate if ``measured`` agrees with it, else take the measurement."""
@@ -213,6 +241,7 @@ class Timebase:
             self.rate_note = (f"the configured rate {self.nominal:g} Hz is not the device's: {measured:.4g} Hz from "
                               f"{how}; using the measured rate")
             self.rate = float(measured)
+            self.nominal = float(measured)  # for the gaps counted at the nominal rate too (restarts)
 
     def _drain_pending(self, until: float):
         """Timestamp the held batches received up to ``until``, each with the later ones as
@@ -302,6 +331,12 @@ class Timebase:
 
     def _device(self, vals: np.ndarray, h: float) -> np.ndarray:
         dev = self._unwrap(vals)
+        if not self._rate_checked and len(dev) >= 2:
+            # a configured rate against the device's own sample spacing, before it counts a gap
+            d = np.diff(dev)
+            d = d[(d > 0) & (d <= self.max_jump)]
+            if len(d):
+                self._check_nominal(1.0 / float(np.median(d)), "the device's sample times")
         steps = self._counter_steps(vals)
         n = len(dev)
         t = np.empty(n)
@@ -364,10 +399,6 @@ class Timebase:
         """Count the samples missing before each of ``dev`` (steps ``dd`` from the previous)."""
         if len(dd) == 0:
             return
-        if not self._rate_checked:  # a configured rate against the device's own sample spacing
-            pos = dd[dd > 0]
-            if len(pos):
-                self._check_nominal(1.0 / float(np.median(pos)), "the device's sample times")
         if self.rate is None:
             pos = dd[dd > 0]
             if len(pos):
@@ -454,7 +485,7 @@ class Timebase:
                 steps[0] += late_n
                 t += late_n / r
                 lat = h - t[-1]
-            elif lat > thr:  # counter wrapped during a long silence
+            elif lat > thr and self.cmod is not None:  # counter wrapped during a long silence
                 late_n = int(round(lat * r / self.cmod)) * self.cmod
                 if late_n:
                     steps[0] += late_n

@@ -32,3 +32,34 @@ G_UNITS = {"g": 1.0, "mg": 1e-3, "ug": 1e-6}
 ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, **{u: f * G0 for u, f in G_UNITS.items()}}
 #: time unit -> factor to s
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+#: sample rates (Hz) of the IMUs people characterise: what a step in an unknown time unit is
+#: most likely to mean (1 ms steps are 1 kHz, not 1 Hz)
+TYPICAL_RATE_HZ = (10.0, 1e4)
+#: rates any IMU may have (averaged navigation-grade logs at 1 Hz to 100 kHz)
+PLAUSIBLE_RATE_HZ = (1.0, 1e5)
+
+
+def canonical_unit(u) -> str:
+    """A unit as the tables above spell it: lower case, no spaces, ``µ`` as ``u``, ``°`` as
+    ``deg``, and the common variants (``deg/sec``, ``m/s2``, ``msec``, ``gee``) mapped."""
+    s = str(u).strip().lower().replace(" ", "").replace("µ", "u").replace("°", "deg")
+    return {"rad/sec": "rad/s", "deg/sec": "deg/s", "degps": "deg/s", "m/s2": "m/s^2", "m/s/s": "m/s^2",
+            "mps2": "m/s^2", "sec": "s", "msec": "ms", "usec": "us", "nsec": "ns", "gee": "g"}.get(s, s)
+
+
+def guess_time_unit(step: float) -> str:
+    """The time unit a median timestamp step most likely is in: seconds if that gives a rate an
+    IMU may have (:data:`PLAUSIBLE_RATE_HZ`; a step of 1 is 1 Hz, as fibre-optic gyro tests log),
+    else the first of ms, us, ns that makes it a typical IMU's (:data:`TYPICAL_RATE_HZ`: a step
+    of 1000 is us at 1 kHz, not ms at 1 Hz), else a plausible one, else s."""
+    if not step > 0:
+        return "s"
+    lo, hi = PLAUSIBLE_RATE_HZ
+    if lo <= 1.0 / step <= hi:
+        return "s"
+    for lo, hi in (TYPICAL_RATE_HZ, PLAUSIBLE_RATE_HZ):
+        for unit, scale in TIME_UNITS.items():
+            if unit != "s" and lo <= 1.0 / (step * scale) <= hi:
+                return unit
+    return "s"

@@ -48,7 +48,7 @@ MISSING = ("slope", "bound", "error")
 #: certain: an accelerometer read in g as if in m/s^2 makes every accelerometer term 0.102x the
 #: truth; timestamps in ms read as seconds make N 31.6x and K 0.0316x. An export refuses them
 #: unless told to accept them; every other warning is carried into the file's header.
-WRONG_NUMBERS = ("accel_units", "gyro_units", "time_units")
+WRONG_NUMBERS = ("accel_units", "time_units")
 
 #: SI unit of each term, per sensor (issue #3), as the noise model states them.
 SI_UNITS = {s: {t: si_unit(s, t) for t in TERMS} for s in SENSOR_CHANNELS}
@@ -404,8 +404,8 @@ class Context:
                 # the slope reading is an upper bound (the curve's floor holds the other terms
                 # too); above the fit's own 95 % limit it contradicts the fit: the limit is the
                 # tighter, still conservative number (a white-noise-only run gave B 2.6x its limit)
-                return hi, "upper", (f"{reason}; the slope reading {fnum(s)} {SI_UNITS[ch_sensor(channel)][term]} "
-                                     "is above that limit")
+                return hi, "upper", (f"{reason}; its slope reading {fnum(s)} {SI_UNITS[ch_sensor(channel)][term]} "
+                                     "is above the fit's 95 % upper limit")
             if s is not None:
                 return s, "slope", reason
         if self.missing_policy == "bound":

@@ -207,30 +207,34 @@ def fortran_columns(cols: list[np.ndarray], n: int, dtype=np.float64) -> np.ndar
 
 #: reader options that state the units of files with none of their own (imunoise CSV, npy,
 #: npz, Parquet): ``gyro_unit`` one of :data:`analysis.si.GYRO_UNITS`, ``accel_unit`` one of
-#: :data:`analysis.si.ACCEL_UNITS` (g-based ones with standard gravity)
-UNIT_OPTIONS = ("gyro_unit", "accel_unit")
+#: :data:`analysis.si.ACCEL_UNITS` (g-based ones with standard gravity), ``time_unit`` one of
+#: :data:`analysis.si.TIME_UNITS`
+UNIT_OPTIONS = ("gyro_unit", "accel_unit", "time_unit")
 
 
-def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str | None = None) -> Recording:
-    """``rec`` with samples given in ``gyro_unit`` / ``accel_unit`` converted to SI.
+def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str | None = None,
+             time_unit: str | None = None) -> Recording:
+    """``rec`` with samples given in ``gyro_unit`` / ``accel_unit`` and times in ``time_unit``
+    converted to SI.
 
     Where the data are writable float64 (a reader's own buffer) they are scaled in place, keeping
-    their layout; a read-only memory map is copied first. ``meta["units"]`` records what was
-    converted. None for both returns ``rec`` unchanged.
+    their layout; a read-only memory map is copied first. Times in another unit than seconds
+    start at 0 (integer ns since an epoch keep their digits that way). ``meta["units"]`` records
+    what was converted. None for all three returns ``rec`` unchanged.
     """
     import dataclasses
 
-    from analysis.si import ACCEL_UNITS, GYRO_UNITS
+    from analysis.si import ACCEL_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit
 
     factors = {}
-    for sensor, opt, table in (("gyro", gyro_unit, GYRO_UNITS), ("accel", accel_unit, ACCEL_UNITS)):
+    for what, opt, table in (("gyro", gyro_unit, GYRO_UNITS), ("accel", accel_unit, ACCEL_UNITS),
+                             ("time", time_unit, TIME_UNITS)):
         if opt is None:
             continue
-        u = str(opt).strip().replace(" ", "").replace("µ", "u").replace("°", "deg")
-        u = {"m/s2": "m/s^2", "rad/sec": "rad/s", "deg/sec": "deg/s"}.get(u, u)
+        u = canonical_unit(opt)
         if u not in table:
-            raise InputError(path, f"unknown {sensor} unit {opt!r} ({sensor}_unit); use one of {', '.join(table)}")
-        factors[sensor] = (u, table[u])
+            raise InputError(path, f"unknown {what} unit {opt!r} ({what}_unit); use one of {', '.join(table)}")
+        factors[what] = (u, table[u])
     if not factors:
         return rec
     cols = [(j, factors[s][1]) for j, c in enumerate(rec.channels)
@@ -241,6 +245,9 @@ def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str
         data = np.array(data, dtype=np.float64, order="F")
     for j, f in cols:
         data[:, j] *= f
+    t = rec.t
+    if "time" in factors and factors["time"][1] != 1.0:
+        t = (np.asarray(t, dtype=np.float64) - float(t[0])) * factors["time"][1]
     meta = dict(rec.meta)
     meta["units"] = {**(meta.get("units") or {}), **{s: u for s, (u, _) in factors.items()}}
-    return dataclasses.replace(rec, data=data, meta=meta)
+    return dataclasses.replace(rec, t=t, data=data, meta=meta)

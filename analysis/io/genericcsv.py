@@ -33,7 +33,7 @@ import numpy as np
 from analysis.errors import InputError
 from analysis.io import _common
 from analysis.io._fastcsv import Group, read_numeric
-from analysis.si import G0, G_UNITS, GYRO_UNITS, TIME_UNITS  # noqa: F401 - re-exported
+from analysis.si import G0, G_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, guess_time_unit  # noqa: F401 - re-exported
 from analysis.types import CHANNELS, Recording
 
 NAME = "generic-csv"
@@ -285,7 +285,7 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
         if "time" not in units:
             steps = np.diff(traw[: min(n, 100_001)].astype(np.float64))
             med = float(np.median(steps)) if steps.size else 0.0
-            units["time"] = "s" if med <= 1 else "ms" if med <= 1e3 else "us" if med <= 1e6 else "ns"
+            units["time"] = guess_time_unit(med)  # the unit that makes the rate an IMU's: 1000 is us at 1 kHz
             inferred["time_unit"] = f"{units['time']} (from the median step {med:g})"
         scale = TIME_UNITS[units["time"]]
         if traw.dtype.kind == "i" or units["time"] in ("us", "ns") or abs(float(traw[0])) > 1e6:
@@ -327,10 +327,7 @@ def _accel_factor(unit: str, g0: float) -> float:
     return 1.0 if unit == "m/s^2" else g0 * G_UNITS[unit]
 
 
-def _canon_unit(u: str) -> str:
-    s = str(u).strip().lower().replace(" ", "").replace("µ", "u").replace("°", "deg")
-    return {"rad/sec": "rad/s", "deg/sec": "deg/s", "degps": "deg/s", "m/s2": "m/s^2", "m/s/s": "m/s^2",
-            "mps2": "m/s^2", "sec": "s", "msec": "ms", "usec": "us", "nsec": "ns", "gee": "g"}.get(s, s)
+_canon_unit = canonical_unit  # (analysis.si: the readers of other formats spell units the same way)
 
 
 def _unique(names: list[str]) -> list[str]:

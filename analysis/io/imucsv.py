@@ -56,8 +56,9 @@ def read(path, *, progress=None, **options) -> Recording:
     progress : callable, optional
         ``progress(fraction, message)`` as the file is read.
     **options
-        ``gyro_unit`` (e.g. ``deg/s``), ``accel_unit`` (e.g. ``g``): the units of a file written
-        in other than SI, converted on reading; nothing else (``OPTIONS``).
+        ``gyro_unit`` (e.g. ``deg/s``), ``accel_unit`` (e.g. ``g``), ``time_unit`` (e.g. ``ms``):
+        the units of a file written in other than SI, converted on reading; nothing else
+        (``OPTIONS``).
 
     Returns
     -------
@@ -98,7 +99,7 @@ def read(path, *, progress=None, **options) -> Recording:
     _common.check_time(path, t, first_line=header_line_no + 1)
     rec = _common.recording(path, NAME, t, arrays["data"], channels, arrays.get("temp"),
                             ignored_columns=ignored or None)
-    return _common.in_units(path, rec, options.get("gyro_unit"), options.get("accel_unit"))
+    return _common.in_units(path, rec, options.get("gyro_unit"), options.get("accel_unit"), options.get("time_unit"))
 
 
 def _is_number(s: str) -> bool:

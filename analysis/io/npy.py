@@ -26,7 +26,7 @@ def sniff(path) -> bool:
 
 
 def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None, accel_unit: str | None = None,
-         **_) -> Recording:
+         time_unit: str | None = None, **_) -> Recording:
     """Read an ``.npy`` recording (see the module docstring for the layout).
 
     Parameters
@@ -36,9 +36,9 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
         (``"gx,gy,gz"``, as ``imunoise analyze -O channels=gx,gy,gz`` passes it).
     mmap : bool
         Memory-map the file (default) instead of loading it.
-    gyro_unit, accel_unit : str, optional
-        Units of the samples when not SI (``deg/s``, ``g``, ...): converted (a copy of a
-        memory-mapped file).
+    gyro_unit, accel_unit, time_unit : str, optional
+        Units of the samples and times when not SI (``deg/s``, ``g``, ``ms``, ...): converted (a
+        copy of a memory-mapped file).
     """
     p = _common.check_file(path)
     if not sniff(p):
@@ -49,9 +49,11 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
     except (ValueError, OSError, EOFError) as e:
         raise InputError(path, f"unreadable .npy file: {' '.join(str(e).split())[:150]}") from None
     if arr.dtype.names:
-        from analysis.io.npz import from_named
+        from analysis.io.npz import from_named, refuse_stated_units
 
-        return from_named(path, {k: np.asarray(arr[k]) for k in arr.dtype.names}, NAME)
+        named = {k: np.asarray(arr[k]) for k in arr.dtype.names}
+        refuse_stated_units(path, named, gyro_unit, accel_unit, time_unit)
+        return _common.in_units(path, from_named(path, named, NAME), gyro_unit, accel_unit, time_unit)
     if arr.ndim != 2:
         raise InputError(path, f"expected a 2-D array (samples x (1 + channels)), got shape {arr.shape}")
     if not np.issubdtype(arr.dtype, np.floating) and not np.issubdtype(arr.dtype, np.integer):
@@ -101,7 +103,7 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
     if data.dtype != np.float64:
         data = data.astype(np.float64)
     rec = _common.recording(path, NAME, t, data, names, temp, shape=list(arr.shape), dtype=str(arr.dtype))
-    return _common.in_units(path, rec, gyro_unit, accel_unit)
+    return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
 
 
 def write(rec: Recording, path, **_) -> None:

@@ -38,10 +38,10 @@ def sniff(path) -> bool:
 
 
 def read(path, *, rate_hz: float | None = None, gyro_unit: str | None = None, accel_unit: str | None = None,
-         **_) -> Recording:
+         time_unit: str | None = None, **_) -> Recording:
     """Read an ``.npz`` recording (layouts in the module docstring); ``rate_hz`` when it has no time;
-    ``gyro_unit`` / ``accel_unit`` (``deg/s``, ``g``, ...) for samples not in SI whose array names
-    do not say their unit."""
+    ``gyro_unit`` / ``accel_unit`` / ``time_unit`` (``deg/s``, ``g``, ``ms``, ...) for samples or
+    times not in SI whose array names do not say their unit."""
     p = _common.check_file(path)
     if not sniff(p):
         what = _common.magic_kind(_common.head(p))
@@ -53,12 +53,24 @@ def read(path, *, rate_hz: float | None = None, gyro_unit: str | None = None, ac
             arrays = {k: z[k] for k in z.files}
     except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
         raise InputError(path, f"unreadable .npz archive: {' '.join(str(e).split())[:150]}") from None
-    stated = {UNIT_KEYS[k.lower()][0]: k for k in arrays if k.lower() in UNIT_KEYS}
-    for sensor, opt in (("gyro", gyro_unit), ("accel", accel_unit)):
-        if opt is not None and sensor in stated:
-            raise InputError(path, f"{sensor}_unit={opt} given, but the array {stated[sensor]!r} states its unit "
+    refuse_stated_units(path, arrays, gyro_unit, accel_unit, time_unit)
+    return _common.in_units(path, from_named(path, arrays, NAME, rate_hz), gyro_unit, accel_unit, time_unit)
+
+
+def refuse_stated_units(path, arrays: dict, gyro_unit=None, accel_unit=None, time_unit=None) -> None:
+    """InputError for a unit option where the arrays the reader will use state their unit in their
+    names (``gyro_dps``, ``t_ns``: converted already), or where there is no time array to scale."""
+    keys = {k.lower(): k for k in arrays}
+    stated = {UNIT_KEYS[k][0]: keys[k] for k in keys if k in UNIT_KEYS and UNIT_KEYS[k][0] not in keys}
+    if "t" not in keys and "t_ns" in keys:
+        stated["time"] = keys["t_ns"]
+    for what, opt in (("gyro", gyro_unit), ("accel", accel_unit), ("time", time_unit)):
+        if opt is not None and what in stated:
+            raise InputError(path, f"{what}_unit={opt} given, but the array {stated[what]!r} states its unit "
                                    "in its name (converted already); drop the option")
-    return _common.in_units(path, from_named(path, arrays, NAME, rate_hz), gyro_unit, accel_unit)
+    if time_unit is not None and "t" not in keys and "t_ns" not in keys:
+        raise InputError(path, f"time_unit={time_unit} given, but the file has no time array t (its times come "
+                               "from rate_hz); drop the option")
 
 
 #: per-sensor array names with units -> (sensor, factor to SI)

@@ -39,9 +39,10 @@ def sniff(path) -> bool:
     return _common.head(path, 4) == MAGIC
 
 
-def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, _row_groups=None, **_) -> Recording:
-    """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` (``deg/s``, ``g``, ...) when its
-    samples are not SI (converted in place, keeping the layout)."""
+def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, time_unit: str | None = None,
+         _row_groups=None, **_) -> Recording:
+    """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` / ``time_unit`` (``deg/s``, ``g``,
+    ``ms``, ...) when its samples or times are not SI (converted in place, keeping the layout)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -150,7 +151,7 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, _
         except ValueError:
             pass
     rec = _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
-    return _common.in_units(path, rec, gyro_unit, accel_unit)
+    return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
 
 
 class _Populate:

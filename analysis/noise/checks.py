@@ -32,15 +32,14 @@ import numpy as np
 
 from analysis.errors import ImunoiseError
 from analysis.noise import _kernels, units
-from analysis.si import G_UNITS
+from analysis.si import G_UNITS, PLAUSIBLE_RATE_HZ, TIME_UNITS, guess_time_unit
 from analysis.types import Recording, sensor_of
 
 MIN_SAMPLES = 256  # fewer clean samples than this: refuse (no tau range to fit)
 GAP_FACTOR = 1.5  # an interval longer than this many median intervals is a gap
 # IMU sample rates: 1 Hz (averaged logs of navigation-grade units) to 100 kHz; outside, the
 # timestamps are almost surely in another unit than seconds (ms, us, ns)
-RATE_RANGE_HZ = (1.0, 1e5)
-_TIME_UNITS = (("ms", 1e-3, 1e3), ("us", 1e-6, 1e6), ("ns", 1e-9, float("inf")))  # unit, scale, up to this step
+RATE_RANGE_HZ = PLAUSIBLE_RATE_HZ
 
 
 @dataclass
@@ -87,9 +86,9 @@ def _fmt_t(x: float) -> str:
 TILT_RADIAL_RATIO = 0.15  # bias drift of the adis16448 preset: 0.22-1.7 over 72 seeds; a 2-deg tilt: 0.06
 
 
-def _tilt_or_drift(bm: np.ndarray, g: np.ndarray, u: np.ndarray, tilt: float) -> Check:
+def _tilt_or_drift(bm: np.ndarray, u: np.ndarray, tilt: float) -> Check:
     """The check for a mean specific force whose direction moves by ``tilt`` deg over the blocks
-    (``bm`` (k, 3) block means, ``g`` their lengths, ``u`` their directions): a warning that the
+    (``bm`` (k, 3) block means, ``u`` their directions): a warning that the
     IMU was not static when the length stays put, else an info line that the accelerometer biases
     drift (bias instability and random walk, which the fit measures; the simulator's adis16448
     preset, K = 3e-3 m/s^3/sqrt(Hz), moves the direction by ~3 deg in 2 h)."""
@@ -117,13 +116,15 @@ def _time_unit_suspect(rate: float, med: float) -> Check:
     value (ADEV is unchanged, tau is scaled by f; IEEE Std 952 slopes)."""
     lo, hi = RATE_RANGE_HZ
     if rate < lo:
-        unit, scale = next((u, sc) for u, sc, top in _TIME_UNITS if med <= top)
-        f = 1.0 / scale
+        unit = guess_time_unit(med)  # the unit that makes the rate an IMU's (1000 is us at 1 kHz)
+        unit = unit if unit != "s" else "ms"
+        f = 1.0 / TIME_UNITS[unit]
         true_rate = rate * f
         msg = (f"sample rate {rate:.3g} Hz, below any IMU's ({lo:g} Hz): the timestamps step by {med:.6g} "
                f"(median), which looks like {unit}, not seconds ({true_rate:.6g} Hz); read as seconds, every "
                f"tau is {f:g} times too long, N comes out {f ** 0.5:.3g}x and K {f ** -0.5:.3g}x its true value "
-               f"(read the file with its time unit, e.g. --format generic-csv -O time_unit={unit})")
+               f"(give the reader the time unit, -O time_unit={unit}: the imunoise CSV, generic CSV, npy, npz "
+               "and Parquet readers take it)")
         return Check("time_units", "warning", msg, data={"rate_hz": rate, "looks_like": unit, "rate_if_hz": true_rate})
     msg = (f"sample rate {rate:.3g} Hz, above any IMU's ({hi:g} Hz): the timestamps are probably not in seconds "
            f"(median step {med:.3g}); every tau and so every noise term would be wrong")
@@ -620,7 +621,7 @@ def prepare(
             checks.append(Check("gravity", "info", f"mean specific force {gm:.5g} m/s^2 ({gm / units.G0:.4g} g)",
                                 data={"norm": gm}))
             if tilt > 1.0:
-                checks.append(_tilt_or_drift(bm, g, u, tilt))
+                checks.append(_tilt_or_drift(bm, u, tilt))
     if rec.temp is not None and np.isfinite(rec.temp).any():
         tt = rec.temp[np.isfinite(rec.temp)]
         span = float(tt.max() - tt.min())

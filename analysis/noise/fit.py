@@ -374,7 +374,10 @@ def fit_avar(
         # describe every point; it is kept when the correlated fit's points lie off by more than
         # two standard deviations on average (mean z^2 over OFF_THE_CURVE_Z2) and the independent
         # fit's residuals are much smaller (by LEFT_THE_CURVE), and says so.
-        alt = _fit_trimmed(tau, s, m, n_phase, rate_hz, terms, confidence, extra, trim_short, True)
+        try:
+            alt = _fit_trimmed(tau, s, m, n_phase, rate_hz, terms, confidence, extra, trim_short, True)
+        except (ValueError, np.linalg.LinAlgError):  # the correlated fit stands
+            return fit
         z2, z2_alt = float(np.mean(fit.zscore**2)), float(np.mean(alt.zscore**2)) if alt.zscore is not None else np.inf
         if z2 > OFF_THE_CURVE_Z2 and z2 > LEFT_THE_CURVE * z2_alt:
             alt.correlated_z2 = z2

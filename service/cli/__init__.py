@@ -29,12 +29,13 @@ SUBCOMMANDS = {
 }
 
 
-def distinct_outputs(inputs: dict, outputs: dict) -> None:
+def distinct_outputs(inputs: dict, outputs: dict, directories: tuple = ()) -> None:
     """ValueError when an output file (``{"--json": path, ...}``, None or "-" skipped) is one of
     the inputs or another output: writing it would replace the recording, the analysis or the
     other file without a word. Paths are compared as the files they name (links and relative
-    spellings included). An output whose directory does not exist is refused too, before any
-    work (the analysis of a night's recording must not end in "No such file or directory")."""
+    spellings included). An output file whose directory does not exist is refused too, before
+    any work (the analysis of a night's recording must not end in "No such file or directory");
+    outputs named in ``directories`` are directories their writer creates (a EuRoC dataset)."""
     def key(p):
         try:
             st = os.stat(p)
@@ -47,10 +48,11 @@ def distinct_outputs(inputs: dict, outputs: dict) -> None:
         if not p or p == "-":
             continue
         parent = os.path.dirname(os.path.abspath(p))
-        if not os.path.isdir(parent):
-            raise ValueError(f"{name} {p}: the directory {parent} does not exist; create it or give another path")
-        if os.path.isdir(p):
-            raise ValueError(f"{name} {p} is a directory; give a file name")
+        if name not in directories:
+            if not os.path.isdir(parent):
+                raise ValueError(f"{name} {p}: the directory {parent} does not exist; create it or give another path")
+            if os.path.isdir(p):
+                raise ValueError(f"{name} {p} is a directory; give a file name")
         k = key(p)
         if k in seen:
             raise ValueError(f"{name} {p} is also {seen[k]}: writing it would overwrite that; give another file")

@@ -331,7 +331,8 @@ def run_apply(args) -> int:
 
     from service.cli import distinct_outputs
 
-    distinct_outputs({"the recording": args.data, "the calibration": args.cal}, {"--output": args.output})
+    distinct_outputs({"the recording": args.data, "the calibration": args.cal}, {"--output": args.output},
+                     directories=("--output",) if args.out_format == "euroc" else ())  # a dataset directory
     cal = calibration.load(args.cal)
     rec = _read(args.data, args.format)
     with warnings.catch_warnings(record=True) as caught:

@@ -47,8 +47,8 @@ def register(sub) -> None:
                    help="px4/ardupilot: write values outside a parameter's range unchanged")
     p.add_argument("--accept-warnings", action="store_true",
                    help="export even when the analysis warns that its numbers are wrong (accelerometer samples "
-                        "that look like g, not m/s^2); the file says so. Other warnings never stop an export: "
-                        "they are copied into its header")
+                        "that look like g, not m/s^2; timestamps that look like ms, not s); the file says so. "
+                        "Other warnings never stop an export: they are copied into its header")
     p.set_defaults(run=run)
 
 

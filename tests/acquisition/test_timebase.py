@@ -296,3 +296,39 @@ def test_a_wrong_configured_rate_on_a_device_clock_counts_no_false_gaps():
     assert tb.rate_note and "from the device's sample times" in tb.rate_note
     assert tb.samples_missing == 0 and tb.gaps == []
     assert tb.rate == pytest.approx(200, rel=1e-3) and len(t) == len(ts)
+
+
+@pytest.mark.parametrize("pause", [0.1, 0.3, 0.6, 1.2])
+def test_a_pause_at_the_start_does_not_fool_the_rate_check(pause):
+    # samples missing in the first half second (a device that stalls or boots after the port
+    # opens): the arrivals then give too low a rate; the check measures after the pause, the
+    # configured rate is kept, and the missing samples are counted
+    for seed in range(5):
+        tb = Timebase(nominal_rate_hz=200.0)
+        t, k, ts = stream(tb, dur=10, drop=[(0.1, 0.1 + pause)], seed=seed)
+        assert tb.rate_note is None, (pause, seed, tb.rate_note)
+        assert (np.diff(t) > 0).all() and len(t) == len(ts) - int(round(pause * 200))
+        if pause > tb.gap_threshold_s:  # shorter ones cannot be told from receive jitter (module doc)
+            assert abs(tb.samples_missing - pause * 200) <= 3, (pause, seed, tb.samples_missing)
+
+
+def test_a_short_first_connection_does_not_settle_the_check():
+    # two reads, then a disconnect: too little to judge the configured rate by; the next
+    # connection is checked (here: the rate is right, so nothing changes and nothing is missing)
+    tb = Timebase(nominal_rate_hz=200.0)
+    v = np.full((2, 9), np.nan)
+    v[:, 8] = -1
+    tb.process(v, 1.0)
+    tb.process(v, 1.006)
+    tb.release()
+    assert tb.rate_note is None and tb.rate == 200.0
+    tb.new_connection()
+    t, k, ts = stream(tb, dur=10)
+    assert tb.rate_note is None and (np.diff(t) > 0).all()
+    # a wrong rate is still found on the next connection
+    tb = Timebase(nominal_rate_hz=100.0)
+    tb.process(v, 1.0)
+    tb.release()
+    tb.new_connection()
+    stream(tb, dur=5)
+    assert tb.rate_note and "100 Hz is not the device's" in tb.rate_note

@@ -61,7 +61,7 @@ def test_unknown_reader_option_is_an_error_not_ignored(csv_file, tmp_path, fmt, 
 
 def test_io_read_lists_reader_options():
     assert "gyro_unit" in io.reader_options("generic-csv")
-    assert io.reader_options("csv") == ("gyro_unit", "accel_unit")  # a hand-made file in deg/s or g says so
+    assert io.reader_options("csv") == ("gyro_unit", "accel_unit", "time_unit")  # a hand-made file in deg/s, g or ms says so
     assert set(io.reader_options("rosbag")) >= {"topic"}
     from analysis.errors import InputError
 

@@ -47,5 +47,21 @@ def test_generic_csv_options_on_an_imunoise_csv_say_which_format_takes_them(tmp_
     rec = tmp_path / "r.csv"
     assert main(["simulate", str(rec), "--duration", "10", "--rate", "100", "--seed", "1"]) == 0
     capsys.readouterr()
-    err = _err(capsys, ["analyze", rec, "-O", "time_unit=ms", "-q"])
-    assert "the csv reader has no option time_unit" in err and "add --format generic-csv" in err
+    err = _err(capsys, ["analyze", rec, "-O", "skip_rows=1", "-q"])
+    assert "the csv reader has no option skip_rows" in err and "add --format generic-csv" in err
+
+
+def test_a_euroc_output_is_a_directory_the_writer_makes(tmp_path, capsys):
+    # calibrate apply --out-format euroc writes a dataset directory: a new nested one, or an
+    # existing one again, is fine (the missing-directory check is for output files)
+    cal = tmp_path / "cal.csv"
+    assert main(["calibrate", "simulate", str(cal), "--protocol", "tumble", "--seed", "2"]) == 0
+    cj = tmp_path / "c.json"
+    assert main(["calibrate", "fit", str(cal), "--poses", str(tmp_path / "cal.poses.json"), "--json", str(cj),
+                 "--quiet"]) == 0
+    ds = tmp_path / "ds" / "nested"
+    for _ in range(2):
+        assert main(["calibrate", "apply", str(cal), str(cj), "-o", str(ds), "--out-format", "euroc"]) == 0
+        assert (ds / "mav0" / "imu0" / "data.csv").is_file()
+    capsys.readouterr()
+    assert "the directory" in _err(capsys, ["calibrate", "apply", cal, cj, "-o", tmp_path / "nodir" / "x.csv"])

@@ -257,8 +257,9 @@ def test_slope_reading_above_the_fits_upper_limit_gives_the_limit():
         text = export(res, "kalibr", missing=missing)
         used = {"ax": 1e-5, "ay": 1.3 * TRUTH["K"]["ay"], "az": 1.3 * TRUTH["K"]["az"]}
         assert yaml.safe_load(text)["accelerometer_random_walk"] == pytest.approx(max(used.values()), rel=1e-14)
-        assert "ax K: the fit has no value (not supported by this run; the slope reading" in text
-        assert "is above that limit); the fit's 95 % upper limit 1.0e-05 m/s^3/sqrt(Hz) is used" in text
+        assert "ax K: the fit has no value (not supported by this run; its slope reading 4.16e-05 m/s^3/sqrt(Hz)" in text
+        assert ("is above the fit's 95 % upper limit); the fit's 95 % upper limit 1.0e-05 m/s^3/sqrt(Hz) is used"
+                in text)
         assert "ay K: the fit has no value (not supported by this run); the slope reading" in text
 
 

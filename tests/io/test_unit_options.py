@@ -75,3 +75,35 @@ def test_other_readers_do_not_take_unit_options(tmp_path, rec):
     io.write(rec, d / "data.csv", format="euroc")
     with pytest.raises(InputError, match="has no option gyro_unit"):
         io.read(tmp_path, gyro_unit="deg/s")
+
+
+@pytest.mark.parametrize("ext", ["csv", "parquet", "npy", "npz"])
+def test_times_in_milliseconds_are_read_as_seconds(tmp_path, rec, ext):
+    p = tmp_path / f"ms.{ext}"
+    io.write(dataclasses.replace(rec, t=(rec.t + 12.5) * 1e3), p, **({"digits": None} if ext == "csv" else {}))
+    back = io.read(p, time_unit="ms")
+    np.testing.assert_allclose(back.t, rec.t, rtol=0, atol=1e-12)  # from 0, in s
+    assert back.meta["units"]["time"] == "ms"
+
+
+def test_npz_time_unit_where_the_names_say_it_or_there_is_no_time(tmp_path, rec):
+    p = tmp_path / "ns.npz"
+    np.savez(p, t_ns=(rec.t * 1e9).astype(np.int64), gyro=rec.data[:, :3])
+    with pytest.raises(InputError, match="time_unit=ns given, but the array 't_ns' states its unit"):
+        io.read(p, time_unit="ns")
+    q = tmp_path / "rate.npz"
+    np.savez(q, gyro=rec.data[:, :3], rate_hz=FS)
+    with pytest.raises(InputError, match="no time array t .*drop the option"):
+        io.read(q, time_unit="ms")
+
+
+def test_structured_npy_takes_the_unit_options_too(tmp_path, rec):
+    h = _in_human_units(rec).data
+    arr = np.zeros(len(rec), dtype=[("t", "f8"), ("gyro_x_unused", "f8"), *[(c, "f8") for c in rec.channels]])
+    arr["t"] = rec.t
+    for j, c in enumerate(rec.channels):
+        arr[c] = h[:, j]
+    p = tmp_path / "s.npy"
+    np.save(p, arr)
+    back = io.read(p, gyro_unit="Deg/s", accel_unit="G")  # spelt as people do
+    np.testing.assert_allclose(back.data, rec.data, rtol=1e-14, atol=1e-17)

@@ -306,3 +306,15 @@ def test_accelerometer_bias_drift_is_not_called_a_tilt():
     d[:, iy], d[:, iz] = d[:, iy] * np.cos(a) - d[:, iz] * np.sin(a), d[:, iy] * np.sin(a) + d[:, iz] * np.cos(a)
     tilt = [c for c in checks.prepare(Recording(rec.t, d, rec.channels)).checks if c.code == "not_static"]
     assert tilt and tilt[0].severity == "warning" and tilt[0].data["tilt_deg"] == pytest.approx(2.0, abs=0.3)
+
+
+def test_a_kilohertz_imu_stamped_in_microseconds_is_told_to_use_us():
+    # a step of 1000 is 1 kHz in us, not 1 Hz in ms (which would still be read 1000x off)
+    from analysis.si import guess_time_unit
+
+    assert [guess_time_unit(s) for s in (0.005, 1.0, 10.0, 1000.0, 5e6)] == ["s", "s", "ms", "us", "ns"]
+    rec = static_recording(20, 1000.0, seed=8)
+    p = checks.prepare(Recording(rec.t * 1e6, rec.data, rec.channels))
+    found = [c for c in p.checks if c.code == "time_units"]
+    assert found and found[0].data["looks_like"] == "us" and "-O time_unit=us" in found[0].message
+    assert found[0].data["rate_if_hz"] == pytest.approx(1000.0)

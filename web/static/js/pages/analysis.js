@@ -104,7 +104,7 @@ function exportSection(a, formats) {
   const missing = h('select', {}, ['slope', 'bound', 'error'].map((x) => h('option', { value: x }, x)));
   // the analysis warns that its numbers are wrong (samples in g read as m/s^2, ms read as s):
   // the service refuses the export until the user says to go on (the file then says so)
-  const WRONG = ['accel_units', 'gyro_units', 'time_units'];
+  const WRONG = ['accel_units', 'time_units'];
   const wrong = ((a.result || {}).checks || []).filter((c) => WRONG.includes(c.code));
   const accept = h('input', { type: 'checkbox', name: 'accept-warnings', checked: false });
   const opts = h('details', {}, h('summary', {}, 'Export options'),
