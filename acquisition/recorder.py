@@ -46,6 +46,23 @@ def software_versions() -> dict:
     return out
 
 
+def silent_reason(who: str, port: str, protocol: str, counters: dict, baud=None) -> str | None:
+    """Why a device whose port was open gave no sample, from the recorder's counters (None if it
+    gave frames): it sent nothing, or bytes that hold no valid frame of ``protocol`` (the
+    wrong protocol or baud rate). ``imunoise acquire`` and the service say it the same way."""
+    c = counters or {}
+    nbytes, frames = int(c.get("bytes") or 0), int(c.get("frames_ok") or 0)
+    if frames:
+        return None
+    if nbytes == 0:
+        at = f" at {baud} Bd" if baud else ""
+        return (f"no samples: port {port} of {who} was open{at} but the device sent nothing "
+                f"(is it powered and streaming? {int(c.get('disconnects') or 0)} disconnect(s))")
+    return (f"no samples: {who} sent {nbytes} bytes on port {port} but no valid {protocol} frame "
+            f"({int(c.get('checksum_errors') or 0)} checksum errors, {int(c.get('parse_errors') or 0)} parse errors, "
+            f"{int(c.get('resyncs') or 0)} resyncs): check the device's protocol and baud rate")
+
+
 def _prev_rate(man: dict) -> float | None:
     """The rate the previous segment of a continued run last reported (manifest ``rate_hz``)."""
     try:

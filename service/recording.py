@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import shutil
 import threading
 import uuid
@@ -51,7 +52,6 @@ def _events(run_dir) -> list[dict]:
 def no_samples(dev: Device | None, counters: dict | None, st: dict, run_dir) -> str:
     """Why a recording ended without a sample, from what the recorder saw of the device: the port
     absent the whole run, present but never opened, open but silent, or bytes but no valid frame."""
-    import os
 
     c = counters or st.get("counters") or {}
     port = dev.port if dev is not None else st.get("port") or "?"
@@ -65,16 +65,13 @@ def no_samples(dev: Device | None, counters: dict | None, st: dict, run_dir) -> 
             return (f"no samples: port {port} of {who} was absent the whole run; the recorder kept trying to open "
                     f"it (connect the device, or correct the device's port)")
         return f"no samples: port {port} of {who} could not be opened during the run" + (f": {why[:200]}" if why else "")
-    nbytes, frames = int(c.get("bytes") or 0), int(c.get("frames_ok") or 0)
+    frames = int(c.get("frames_ok") or 0)
     proto = (dev.protocol if dev is not None else st.get("protocol")) or "the protocol's"
-    if nbytes == 0:
-        baud = f" at {dev.baud} Bd" if dev is not None and dev.baud else ""
-        return (f"no samples: port {port} of {who} was open{baud} but the device sent nothing "
-                f"(is it powered and streaming? {int(c.get('disconnects') or 0)} disconnect(s))")
-    if frames == 0:
-        return (f"no samples: {who} sent {nbytes} bytes on port {port} but no valid {proto} frame "
-                f"({int(c.get('checksum_errors') or 0)} checksum errors, {int(c.get('parse_errors') or 0)} parse errors, "
-                f"{int(c.get('resyncs') or 0)} resyncs): check the device's protocol and baud rate")
+    from acquisition.recorder import silent_reason  # the service depends on acquisition (its recorder)
+
+    silent = silent_reason(who, port, proto, c, baud=dev.baud if dev is not None else None)
+    if silent:
+        return silent
     hint = ("; without the device's rate_hz the recorder holds back a connection's first second: record longer "
             "or set rate_hz") if dev is not None and not dev.rate_hz else ""
     return f"no samples: {who} sent {frames} valid {proto} frame(s) on port {port} but none was recorded{hint}"
@@ -182,6 +179,12 @@ class Recordings:
                     dev = s.get(Device, device_id)
                     if dev is None:
                         raise LookupError(f"device {device_id} does not exist")
+                    # two readers on one port split its bytes between them: both runs are corrupt
+                    here = os.path.realpath(dev.port)
+                    for other_rec, other in self.active.values():
+                        if os.path.realpath(other_rec.device.port) == here:
+                            raise Busy(f"port {dev.port} is being recorded by device {other}; stop that run "
+                                       "first (two readers on one port would each get part of its data)")
                     run = Run(device_id=dev.id, kind="recording", state="recording", path=rel, filename=None,
                               format="rundir", requested_duration_s=duration_s, analyse=analyse,
                               schedule_run_id=schedule_run_id, started_at=utcnow())

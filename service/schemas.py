@@ -49,8 +49,15 @@ class _Out(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
 
+class _In(BaseModel):
+    """A request body: a field the route does not know is refused (422 naming it), not dropped
+    (``"rate": 200`` for ``rate_hz`` left a device without its rate, with a 201)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
 # -- devices -----------------------------------------------------------------------------------
-class DeviceBase(BaseModel):
+class DeviceBase(_In):
     port: str = Field(min_length=1, max_length=500, description="Serial port, e.g. /dev/serial/by-id/usb-...")
     protocol: str = Field(min_length=1, max_length=40, description="csv, vectornav, xsens, mip or mavlink.")
     baud: IntIn = Field(115200, ge=50, le=20_000_000)
@@ -66,7 +73,7 @@ class DeviceCreate(DeviceBase):
     name: str = _NAME
 
 
-class DeviceUpdate(BaseModel):
+class DeviceUpdate(_In):
     name: str | None = Field(None, min_length=1, max_length=200)
     port: str | None = Field(None, min_length=1, max_length=500)
     protocol: str | None = Field(None, min_length=1, max_length=40)
@@ -167,7 +174,7 @@ AnalysisOptions = Annotated[dict[str, Any], AfterValidator(_analysis_options)]
 
 
 # -- runs --------------------------------------------------------------------------------------
-class RunStart(BaseModel):
+class RunStart(_In):
     device_id: IdIn
     duration_s: FloatIn | None = Field(None, gt=0, le=14 * 86400, description="Stop after this long; none = until stopped.")
     analyse: bool = Field(False, description="Queue an analysis when the recording ends.")
@@ -195,7 +202,7 @@ class RunOut(_Out):
 
 
 # -- analyses ----------------------------------------------------------------------------------
-class AnalysisCreate(BaseModel):
+class AnalysisCreate(_In):
     run_id: IdIn
     options: AnalysisOptions = Field(
         default_factory=dict,
@@ -221,7 +228,7 @@ class AnalysisOut(AnalysisSummary):
 
 
 # -- schedules ---------------------------------------------------------------------------------
-class ScheduleBase(BaseModel):
+class ScheduleBase(_In):
     name: str = _NAME
     device_id: IdIn
     cron: str | None = Field(
@@ -240,7 +247,7 @@ class ScheduleCreate(ScheduleBase):
     pass
 
 
-class ScheduleUpdate(BaseModel):
+class ScheduleUpdate(_In):
     name: str | None = Field(None, min_length=1, max_length=200)
     cron: str | None = Field(None, max_length=100)
     at: str | None = Field(None, pattern=r"^([01]?\d|2[0-3]):[0-5]\d$")
@@ -280,7 +287,7 @@ class ScheduleOut(_Out):
 # -- baselines ---------------------------------------------------------------------------------
 
 
-class BaselineSet(BaseModel):
+class BaselineSet(_In):
     analysis_id: IdIn
     thresholds: dict[str, FloatIn] = Field(
         default_factory=dict,

@@ -179,6 +179,13 @@ def run(args) -> int:
             who = "" if st["name"] == st["port"] else f"{st['name']}: "
             failed.append(f"{who}{st['port']} could not be opened in the whole run "
                           f"({st['elapsed_s']:.1f} s){why}")
+        elif not st["counters"].get("samples_written"):  # open, but silent or another protocol
+            from acquisition.recorder import silent_reason
+
+            name = st["name"] if st["name"] != st["port"] else "the device"
+            why = silent_reason(name, st["port"], st["protocol"], st["counters"], baud=r.device.baud)
+            if why:
+                failed.append(why)
     if failed:
         if len(recorders) == 1 and len(specs) == 1:
             raise ImunoiseError(failed[0])

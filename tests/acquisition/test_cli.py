@@ -162,6 +162,22 @@ def test_a_wrong_rate_is_replaced_by_the_measured_one_and_said(sims, tmp_path):
     assert t[0] >= 0 and (d > 0).all() and d.max() < 3 / RATE and np.median(d) == pytest.approx(1 / RATE, rel=0.02)
 
 
+def test_the_wrong_protocol_records_nothing_and_says_so(sims, tmp_path):
+    # an Xsens on the port, read as VectorNav: bytes but no valid frame; exit 2 and the reason
+    # (it ended with exit 0 and an empty run)
+    sim = sims(protocol="xsens", rate_hz=RATE, duration_s=30.0, wait_for_reader=True)
+    run = tmp_path / "run"
+    p = popen(acquire_cmd("--port", sim.path, "--protocol", "vectornav", "--run-dir", run, "--duration", 2,
+                          "--status-every", 0))
+    assert wait_for(lambda: (run / "manifest.json").exists(), 20)
+    sim.start()
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 2, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("imunoise: error: no samples: the device sent ") and "but no valid vectornav frame" in last
+    assert "check the device's protocol and baud rate" in last and "Traceback" not in err
+
+
 def test_six_devices_from_a_config_file(sims, tmp_path):
     kinds = [("csv", {}), ("vectornav", {}), ("xsens", {}), ("mip", {}), ("mavlink", {}),
              ("vectornav", {"vn_crc": True})]

@@ -120,7 +120,12 @@ def get_device(device_id: PathId, session: SessionDep):
 
 @router.patch("/{device_id}", response_model=DeviceOut, dependencies=[WriteAccess], responses={**E404, 409: {"model": Error}})
 def update_device(device_id: PathId, body: DeviceUpdate, session: SessionDep):
+    from service.runtime import runtime
+
     dev = get_or_404(session, Device, device_id, "device")
+    if runtime is not None and runtime.recordings.status(dev.id) is not None:
+        # the recorder has the old settings: the run and the device would disagree
+        raise HTTPException(409, f"device {device_id} is recording; stop the run first, then change it")
     check_protocol(body.protocol)
     check_port(body.port)
     for k, v in body.model_dump(exclude_unset=True).items():
