@@ -53,3 +53,19 @@ def test_unknown_request_fields_are_refused(srv, c):
                                             "duration_s": 60}, headers=h).json()
     r = c.patch(f"/api/v1/schedules/{sch['id']}", json={"device_id": 99}, headers=h)
     assert r.status_code == 422 and "device_id" in r.text, r.text
+
+
+def test_schedules_have_unique_names_and_must_fire(srv, c):
+    h = srv.auth
+    dev = c.post("/api/v1/devices", json={"name": "sched-guard", "port": "/dev/null", "protocol": "csv"}, headers=h).json()
+    body = {"name": "guard-nightly", "device_id": dev["id"], "at": "22:00", "duration_s": 60}
+    first = c.post("/api/v1/schedules", json=body, headers=h)
+    assert first.status_code == 201, first.text
+    r = c.post("/api/v1/schedules", json=body, headers=h)
+    assert r.status_code == 409 and "a schedule named 'guard-nightly' exists already" in r.json()["detail"]
+    r = c.post("/api/v1/schedules", json={**body, "name": "guard-feb31", "at": None, "cron": "0 0 31 2 *"}, headers=h)
+    assert r.status_code == 422 and "never fires" in r.json()["detail"], r.text
+    other = c.post("/api/v1/schedules", json={**body, "name": "guard-other"}, headers=h).json()
+    r = c.patch(f"/api/v1/schedules/{other['id']}", json={"name": "guard-nightly"}, headers=h)
+    assert r.status_code == 409, r.text
+    assert c.patch(f"/api/v1/schedules/{other['id']}", json={"name": "guard-other"}, headers=h).status_code == 200

@@ -30,10 +30,22 @@ def out(session, sch: Schedule) -> ScheduleOut:
 
 
 def _check(cron: str, tz: str | None) -> None:
+    import datetime as dt
+
     try:
-        trigger(cron, tz)
+        t = trigger(cron, tz)
     except ValueError as e:
         raise HTTPException(422, str(e)) from None
+    if t.get_next_fire_time(None, dt.datetime.now(dt.timezone.utc)) is None:
+        raise HTTPException(422, f"cron {cron!r} never fires (no such date, e.g. 31 February)")
+
+
+def _unique_name(session, name: str | None, schedule_id: int | None = None) -> None:
+    if name is None:
+        return
+    other = session.scalars(select(Schedule).where(Schedule.name == name)).first()
+    if other is not None and other.id != schedule_id:
+        raise HTTPException(409, f"a schedule named {name!r} exists already (schedule {other.id})")
 
 
 @router.get("", response_model=list[ScheduleOut])
@@ -41,13 +53,15 @@ def list_schedules(session: SessionDep):
     return [out(session, s) for s in session.scalars(select(Schedule).order_by(Schedule.id))]
 
 
-@router.post("", response_model=ScheduleOut, status_code=201, dependencies=[WriteAccess], responses=E422)
+@router.post("", response_model=ScheduleOut, status_code=201, dependencies=[WriteAccess],
+             responses={**E422, 409: {"model": Error}})
 def create_schedule(body: ScheduleCreate, session: SessionDep):
     """E.g. {"name": "nightly", "device_id": 1, "at": "22:00", "duration_s": 28800}: every night at 22:00
     record 8 h from device 1, then analyse it and keep the report."""
     if session.get(Device, body.device_id) is None:
         raise HTTPException(422, f"device {body.device_id} does not exist")
     check_read_options(body.options, "rundir")  # a schedule records run directories
+    _unique_name(session, body.name)
     try:
         cron = cron_of(body.cron, body.at)
     except ValueError as e:
@@ -67,11 +81,13 @@ def get_schedule(schedule_id: PathId, session: SessionDep):
     return out(session, get_or_404(session, Schedule, schedule_id, "schedule"))
 
 
-@router.patch("/{schedule_id}", response_model=ScheduleOut, dependencies=[WriteAccess], responses={**E404, **E422})
+@router.patch("/{schedule_id}", response_model=ScheduleOut, dependencies=[WriteAccess],
+              responses={**E404, **E422, 409: {"model": Error}})
 def update_schedule(schedule_id: PathId, body: ScheduleUpdate, session: SessionDep):
     sch = get_or_404(session, Schedule, schedule_id, "schedule")
     data = body.model_dump(exclude_unset=True)
     check_read_options(data.get("options"), "rundir")
+    _unique_name(session, data.get("name"), sch.id)
     if "cron" in data or "at" in data:
         try:
             sch.cron = cron_of(data.pop("cron", None), data.pop("at", None))
