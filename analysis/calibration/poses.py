@@ -135,8 +135,10 @@ def match_poses(poses: np.ndarray, measured: np.ndarray, match: str = "auto", *,
         if len(bad):
             if np.all(ang > 180 - max_angle_deg):
                 raise CalibrationError(
-                    "every rest reads the opposite of its listed pose: the poses look like gravity "
-                    'directions; give the direction the accelerometer reads, or set "vector": "gravity"'
+                    "every rest reads the opposite of its listed pose: the poses file's sign convention is "
+                    'the other one. "vector": "specific_force" (the default) lists the direction the '
+                    'accelerometer reads at rest (up), "vector": "gravity" the direction gravity pulls (down): '
+                    "switch it"
                 )
             i = int(bad[0])
             raise CalibrationError(
@@ -152,9 +154,13 @@ def match_poses(poses: np.ndarray, measured: np.ndarray, match: str = "auto", *,
     bad = np.flatnonzero(ang > max_angle_deg)
     if len(bad):
         i = int(bad[0])
+        counts = ("" if len(P) == len(um) else
+                  f"the poses file lists {len(P)} poses for the {len(um)} rests found, so each rest was matched to "
+                  "the nearest pose; ")
         raise CalibrationError(
-            f"rest {i} reads [{', '.join(f'{v:.3g}' for v in um[i])}], {ang[i]:.0f} deg from the "
+            f"{counts}rest {i} reads [{', '.join(f'{v:.3g}' for v in um[i])}], {ang[i]:.0f} deg from the "
             f"nearest listed pose; every rest must be within {max_angle_deg:g} deg of a listed pose"
+            + (" (see `imunoise calibrate detect DATA --plot detect.html`)" if counts else "")
         )
     return P[j]
 

@@ -142,10 +142,13 @@ def test_no_rotation_between_rests(model):
 def test_pose_list_checks(model):
     rng = np.random.default_rng(10)
     rec = motion_recording(pose_sequence(TUMBLE_FACES, rest_s=2.5, move_s=1.5, rng=rng), 100.0, model, seed=rng)
-    with pytest.raises(C.CalibrationError, match="opposite of its listed pose.*gravity"):
+    with pytest.raises(C.CalibrationError, match="opposite of its listed pose: the poses file's sign convention is the other one.*switch it"):
         C.fit(rec, poses=-TUMBLE_FACES)
     with pytest.raises(C.CalibrationError, match="rest 2 .*listed pose"):
         C.fit(rec, poses=TUMBLE_FACES[[0, 1, 3, 2, 4, 5]])
     # listed in another order and fewer than the rests: matched to the nearest
     cal = C.fit(rec, poses=TUMBLE_FACES[::-1][:6], pose_match="nearest")
+    # fewer poses than rests, one face missing: the message says they were matched by nearest
+    with pytest.raises(C.CalibrationError, match="lists 3 poses for the 6 rests found, so each rest was matched"):
+        C.fit(rec, poses=TUMBLE_FACES[:3])
     assert [iv["listed_pose"] for iv in cal["fit"]["static_intervals"]] == TUMBLE_FACES.tolist()
