@@ -37,6 +37,16 @@ from analysis.types import Recording, sensor_of
 
 MIN_SAMPLES = 256  # fewer clean samples than this: refuse (no tau range to fit)
 GAP_FACTOR = 1.5  # an interval longer than this many median intervals is a gap
+# Short gaps (a dropped or corrupt frame on a serial link) are filled instead of cutting the
+# recording there: at 1-2 % frame loss an overnight run split at every gap leaves seconds to
+# analyse. A gap of up to FILL_MAX missing samples whose length is a whole number of sample
+# intervals is filled by linear interpolation between its neighbours, while all filled samples
+# stay under FILL_FRACTION of the recording. An interpolated sample halves the white-noise
+# variance of its own difference but adds 1.5 sigma^2 to a window sum holding it and its
+# neighbours: with a fraction f filled, the white part of the ADEV reads about 0.75 f low at tau0
+# and 0.75 f high at long taus (-1.5 % / +1.5 % at f = 2 %, measured; N from the fit +0.1-0.4 %).
+FILL_MAX = 10
+FILL_FRACTION = 0.03
 # IMU sample rates: 1 Hz (averaged logs of navigation-grade units) to 100 kHz; outside, the
 # timestamps are almost surely in another unit than seconds (ms, us, ns)
 RATE_RANGE_HZ = PLAUSIBLE_RATE_HZ
@@ -238,6 +248,29 @@ def _saturation(data: np.ndarray, names, full_scale, lv):
 
 
 # --------------------------------------------------------------------------- segments
+
+
+def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
+    """``(t, data, temp, filled, gaps)`` with the short gaps filled (see FILL_MAX), or None when
+    there are none to fill or they would be more than FILL_FRACTION of the recording."""
+    odd = _kernels.odd_intervals(np.ascontiguousarray(t), GAP_FACTOR * med)
+    if odd.size == 0:
+        return None
+    dt = t[odd + 1] - t[odd]
+    k = np.rint(dt / med).astype(np.int64) - 1  # samples missing
+    ok = (k >= 1) & (k <= FILL_MAX) & (np.abs(dt - (k + 1) * med) <= 0.25 * med)
+    i, k = odd[ok], k[ok]
+    total = int(k.sum())
+    if total == 0 or total > FILL_FRACTION * len(t):
+        return None
+    pos = np.repeat(i + 1, k)  # insert before sample i + 1
+    q = np.concatenate([np.arange(1, kk + 1) for kk in k]) / np.repeat(k + 1, k)  # fraction across the gap
+    left = np.repeat(i, k)
+    t2 = np.insert(t, pos, t[left] + (t[left + 1] - t[left]) * q)
+    vals = data[left] + (data[left + 1] - data[left]) * q[:, None]
+    data2 = np.asfortranarray(np.insert(data, pos, vals, axis=0))
+    temp2 = None if temp is None else np.insert(temp, pos, temp[left] + (temp[left + 1] - temp[left]) * q)
+    return t2, data2, temp2, total, int(i.size)
 
 
 def _longest(n: int, breaks: np.ndarray, bad: np.ndarray | None):
@@ -525,6 +558,21 @@ def prepare(
         # break indices shift by the number of dropped rows before them
         breaks = breaks - np.searchsorted(drop, breaks)
         n = len(t)
+    if breaks.size:
+        filled = _fill_short_gaps(t, data, temp, 1.0 / rate)
+        if filled is not None:
+            t, data, temp, nfill, ngaps = filled
+            # the timestamps again, for what is left to split at; their findings replace the gaps
+            # line (the rate, jitter and the rest were found on the recording as it came)
+            again: list[Check] = []
+            _, breaks, _ = _timestamps(t, data, again)
+            checks[:] = [c for c in checks if c.code != "gaps"] + [c for c in again if c.code == "gaps"]
+            checks.append(Check("gaps_filled", "warning" if nfill > 0.01 * len(t) else "info",
+                                f"{ngaps} short gap(s) filled: {nfill} missing sample(s) ({100 * nfill / len(t):.2g} % "
+                                f"of the recording, at most {FILL_MAX} in a row) interpolated between their neighbours "
+                                "instead of splitting the recording there; the white-noise level of the curve, and N, "
+                                f"may be off by up to {75 * nfill / len(t):.2g} %", data={"gaps": ngaps, "samples": nfill}))
+            n = len(t)
     ch_checks: dict = {c: [] for c in want}
     bad = None
     L = max(16, int(round(rate)))  # 1 s windows for warm-up, motion and tilt

@@ -318,3 +318,41 @@ def test_a_kilohertz_imu_stamped_in_microseconds_is_told_to_use_us():
     found = [c for c in p.checks if c.code == "time_units"]
     assert found and found[0].data["looks_like"] == "us" and "-O time_unit=us" in found[0].message
     assert found[0].data["rate_if_hz"] == pytest.approx(1000.0)
+
+
+def test_short_gaps_are_filled_not_split_at():
+    """A serial link losing 2 % of its frames, one or a few at a time: the recording is analysed
+    whole (it was split at every gap, leaving a few seconds), the filled samples are the linear
+    interpolation of their neighbours, and the white noise moves by no more than the check says."""
+    from analysis import oadev
+
+    rec = _rec(n=200_000, seed=3)
+    rng = np.random.default_rng(3)
+    keep = rng.random(len(rec.t)) > 0.02
+    keep[:2] = keep[-2:] = True
+    lost = Recording(rec.t[keep], rec.data[keep], rec.channels)
+    p = checks.prepare(lost)
+    assert p.stretch == (0, len(rec)) and len(p.recording) == len(rec) and "gaps" not in codes(p.checks)
+    np.testing.assert_allclose(p.recording.t, rec.t, atol=1e-9)
+    np.testing.assert_array_equal(p.recording.data[keep], rec.data[keep])  # the kept samples untouched
+    i = int(np.flatnonzero(~keep & np.roll(keep, 1) & np.roll(keep, -1))[0])  # a single lost sample
+    np.testing.assert_allclose(p.recording.data[i], 0.5 * (rec.data[i - 1] + rec.data[i + 1]))
+    filled = [c for c in p.checks if c.code == "gaps_filled"][0]
+    f = filled.data["samples"] / len(rec)
+    assert filled.data["samples"] == int((~keep).sum()) and 0.015 < f < 0.025
+    a = oadev(rec.data[:, 0], RATE, "freq", "octave")
+    b = oadev(p.recording.data[:, 0], RATE, "freq", "octave")
+    off = np.abs(b.dev[:10] / a.dev[:10] - 1)
+    assert off.max() < 0.75 * f * 1.5 and f"up to {75 * f:.2g} %" in filled.message
+
+
+def test_long_gaps_and_too_many_short_ones_still_split():
+    rec = _rec(n=100_000, seed=4)
+    keep = np.ones(len(rec.t), bool)
+    keep[50_000:50_020] = False  # 20 samples in a row: more than FILL_MAX
+    p = checks.prepare(Recording(rec.t[keep], rec.data[keep], rec.channels))
+    assert "gaps" in codes(p.checks) and "gaps_filled" not in codes(p.checks) and p.stretch[1] - p.stretch[0] < 60_000
+    keep = np.random.default_rng(4).random(len(rec.t)) > 0.05  # 5 % lost: over FILL_FRACTION
+    keep[:2] = keep[-2:] = True
+    p = checks.prepare(Recording(rec.t[keep], rec.data[keep], rec.channels), min_samples=16)
+    assert "gaps" in codes(p.checks) and "gaps_filled" not in codes(p.checks)
