@@ -25,7 +25,9 @@ Example ``devices.toml``::
     options = { fields = "time,ax,ay,az,gx,gy,gz,temp", time_unit = "ms" }
     run_dir = "runs/bench-logger-2024-05"
 
-Paths are relative to the file's directory.
+The run paths (``run_root``, ``run_dir``) are relative to the file's directory; a ``port`` is
+opened as written (a device path such as ``/dev/ttyUSB0`` or ``/dev/serial/by-id/...``; a
+relative one is relative to the directory ``imunoise acquire`` runs in).
 """
 
 from __future__ import annotations

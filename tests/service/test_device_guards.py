@@ -69,3 +69,18 @@ def test_schedules_have_unique_names_and_must_fire(srv, c):
     r = c.patch(f"/api/v1/schedules/{other['id']}", json={"name": "guard-nightly"}, headers=h)
     assert r.status_code == 409, r.text
     assert c.patch(f"/api/v1/schedules/{other['id']}", json={"name": "guard-other"}, headers=h).status_code == 200
+
+
+def test_a_device_with_schedules_or_a_baseline_is_deleted_only_when_forced(srv, c):
+    h = srv.auth
+    dev = c.post("/api/v1/devices", json={"name": "held", "port": "/dev/null", "protocol": "csv"}, headers=h).json()
+    sch = c.post("/api/v1/schedules", json={"name": "held-nightly", "device_id": dev["id"], "at": "22:00",
+                                            "duration_s": 60}, headers=h).json()
+    r = c.delete(f"/api/v1/devices/{dev['id']}", headers=h)
+    assert r.status_code == 409 and f"schedule {sch['id']} (held-nightly)" in r.json()["detail"], r.text
+    assert "?force=true" in r.json()["detail"]
+    assert c.get(f"/api/v1/schedules/{sch['id']}").status_code == 200
+    assert c.delete(f"/api/v1/devices/{dev['id']}", params={"force": "true"}, headers=h).status_code == 204
+    assert c.get(f"/api/v1/schedules/{sch['id']}").status_code == 404
+    bare = c.post("/api/v1/devices", json={"name": "bare", "port": "/dev/null", "protocol": "csv"}, headers=h).json()
+    assert c.delete(f"/api/v1/devices/{bare['id']}", headers=h).status_code == 204

@@ -11,7 +11,7 @@ from sqlalchemy.exc import IntegrityError
 from service.api.deps import AUTH_RESPONSES, PathId, Offset, ReadAccess, SessionDep, WriteAccess
 from service.api.routes._util import get_or_404
 from service.config import settings
-from service.models import Analysis, Baseline, Device, Run
+from service.models import Analysis, Baseline, Device, Run, Schedule
 from service.schemas import BaselineOut, BaselineSet, DeviceCreate, DeviceOut, DeviceStatus, DeviceUpdate, Error
 
 router = APIRouter(prefix="/devices", tags=["devices"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
@@ -142,13 +142,25 @@ def update_device(device_id: PathId, body: DeviceUpdate, session: SessionDep):
 
 
 @router.delete("/{device_id}", status_code=204, dependencies=[WriteAccess], responses={**E404, 409: {"model": Error}})
-def delete_device(device_id: PathId, session: SessionDep):
-    """Forget a device (its runs stay, without the device)."""
+def delete_device(device_id: PathId, session: SessionDep,
+                  force: bool = Query(False, description="Delete its schedules (with their history) and its "
+                                                         "baseline with it.")):
+    """Forget a device (its runs stay, without the device). A device with schedules or a baseline
+    is kept (409 naming them) unless ``force``: those go with it."""
     from service.runtime import runtime
 
     dev = get_or_404(session, Device, device_id, "device")
     if runtime is not None and runtime.recordings.status(dev.id) is not None:
         raise HTTPException(409, f"device {device_id} is recording; stop the run first")
+    if not force:
+        held = [f"schedule {x.id} ({x.name})" for x in
+                session.scalars(select(Schedule).where(Schedule.device_id == dev.id).order_by(Schedule.id))]
+        base = session.scalars(select(Baseline).where(Baseline.device_id == dev.id)).first()
+        if base is not None:
+            held.append(f"its baseline (analysis {base.analysis_id})")
+        if held:
+            raise HTTPException(409, f"device {device_id} has {', '.join(held)}: deleting it would delete them too; "
+                                     f"delete them first, or DELETE /api/v1/devices/{device_id}?force=true")
     session.delete(dev)
     session.commit()
     if runtime is not None and runtime.scheduler is not None:
