@@ -35,8 +35,10 @@ def _too_large(limit: int) -> HTTPException:
 async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str = "file") -> Upload:
     """Parse a ``multipart/form-data`` request body, writing part ``file_field`` under ``tmp_dir``."""
     ctype, params = parse_options_header(request.headers.get("content-type", ""))
-    if ctype != b"multipart/form-data" or not params.get(b"boundary"):
+    if ctype != b"multipart/form-data":
         raise HTTPException(415, "send the recording as multipart/form-data with the file in the field 'file'")
+    if not params.get(b"boundary"):
+        raise HTTPException(400, "multipart/form-data without a boundary in its Content-Type: the body cannot be read")
     length = request.headers.get("content-length")
     if length is not None:
         try:
@@ -78,6 +80,9 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
             up.filename = disp[b"filename"].decode("utf-8", "replace")
             up.path = tmp_dir / f"{uuid.uuid4().hex}.part"
             state["fh"] = open(up.path, "wb")  # noqa: SIM115 - closed in on_part_end / finally
+        elif b"filename" in disp:  # a file, in another field: say where it belongs
+            state["error"] = HTTPException(422, f"the file came in the form field {name!r}; send it in the field "
+                                                f"'{file_field}'")
         else:
             state["buf"] = bytearray()
 

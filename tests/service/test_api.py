@@ -141,6 +141,13 @@ def test_upload_request_errors(srv, c, csv_small):
     assert r.status_code == 422
 
 
+def test_upload_in_the_wrong_field_or_without_a_boundary(srv, c, csv_small):
+    r = c.post("/api/v1/runs/upload", files={"wrongfield": ("static.csv", csv_small.read_bytes())}, headers=srv.auth)
+    assert r.status_code == 422 and "the file came in the form field 'wrongfield'; send it in the field 'file'" in r.text
+    r = c.post("/api/v1/runs/upload", content=b"abc", headers={**srv.auth, "Content-Type": "multipart/form-data"})
+    assert r.status_code == 400 and "without a boundary" in r.json()["detail"], r.text
+
+
 def test_upload_cut_short_is_400(srv, c, csv_small):
     """A body that ends before its closing boundary (a connection cut mid-upload) is refused and its
     partial file removed, never stored as a good, shorter recording."""
@@ -231,7 +238,7 @@ def test_openapi_declares_the_error_statuses_routes_return(srv, c):
     assert spec["/api/v1/analyses"]["post"]["responses"]["409"]["content"]["application/json"]["schema"] == {
         "$ref": "#/components/schemas/Error"}
     helpers = {r"runtime_or_503\(": {503}, r"get_or_404\(": {404}, r"_done\(": {404, 409},
-               r"check_read_options\(": {422}, r"uploads\.receive\(": {400, 413, 415, 507},
+               r"check_read_options\(": {422}, r"uploads\.receive\(": {400, 413, 415, 422, 507},
                r"check_(protocol|port|config)\(": {422}, r"_check\(": {422}}
     missing = []
     for route in create_app().routes:
