@@ -53,7 +53,10 @@ def silent_reason(who: str, port: str, protocol: str, counters: dict, baud=None)
     c = counters or {}
     nbytes, frames = int(c.get("bytes") or 0), int(c.get("frames_ok") or 0)
     if frames:
-        return None
+        if int(c.get("samples_written") or 0):
+            return None
+        return (f"no samples: {who} sent {frames} valid {protocol} frame(s) on port {port} but none was recorded "
+                "(the first half second of a run is held back to measure the rate: record longer)")
     if nbytes == 0:
         at = f" at {baud} Bd" if baud else ""
         return (f"no samples: port {port} of {who} was open{at} but the device sent nothing "

@@ -281,7 +281,7 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
         "input": {"samples": int(len(recording)),
                   "duration_s": _f((t_in[-1] - t_in[0]) + 1.0 / rate) if len(t_in) else 0.0},
         "stretch": {"first": int(prep.stretch[0]), "stop": int(prep.stretch[1]),
-                    "t0": _f(rec.t[0]) if n else None},
+                    "t0": _f(rec.t[0]) if n else None, "interpolated": int(prep.interpolated)},
         "checks": [c.as_dict() for c in prep.checks],
         "channels": channels,
         "model": "sigma^2(tau) = 3 Q^2/tau^2 + N^2/tau + (2 ln 2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2 (IEEE Std 952)",

@@ -69,9 +69,8 @@ def no_samples(dev: Device | None, counters: dict | None, st: dict, run_dir) -> 
     proto = (dev.protocol if dev is not None else st.get("protocol")) or "the protocol's"
     from acquisition.recorder import silent_reason  # the service depends on acquisition (its recorder)
 
-    silent = silent_reason(who, port, proto, c, baud=dev.baud if dev is not None else None)
-    if silent:
-        return silent
+    if not frames:
+        return silent_reason(who, port, proto, c, baud=dev.baud if dev is not None else None)
     hint = ("; without the device's rate_hz the recorder holds back a connection's first second: record longer "
             "or set rate_hz") if dev is not None and not dev.rate_hz else ""
     return f"no samples: {who} sent {frames} valid {proto} frame(s) on port {port} but none was recorded{hint}"

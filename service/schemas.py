@@ -101,6 +101,7 @@ class DeviceStatus(BaseModel):
 
 
 class DeviceOut(DeviceBase, _Out):
+    model_config = ConfigDict(from_attributes=True, extra="ignore")  # a response: DeviceBase's forbid is for requests
     id: int
     name: str
     created_at: dt.datetime

@@ -80,7 +80,8 @@ async def receive(request: Request, tmp_dir: Path, limit: int, file_field: str =
             up.filename = disp[b"filename"].decode("utf-8", "replace")
             up.path = tmp_dir / f"{uuid.uuid4().hex}.part"
             state["fh"] = open(up.path, "wb")  # noqa: SIM115 - closed in on_part_end / finally
-        elif b"filename" in disp:  # a file, in another field: say where it belongs
+        elif disp.get(b"filename"):  # a file, in another field: say where it belongs (an empty file
+            # input of a form, filename "", is no file)
             state["error"] = HTTPException(422, f"the file came in the form field {name!r}; send it in the field "
                                                 f"'{file_field}'")
         else:

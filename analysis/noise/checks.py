@@ -81,6 +81,7 @@ class Prepared:
     quant_step: dict  # channel -> step (SI) or None
     stretch: tuple  # (first, last + 1) sample indices in the input
     warmup_s: dict  # channel -> detected warm-up length (s) or None
+    interpolated: int = 0  # samples of the stretch filled into short gaps (checks.FILL_MAX)
 
 
 def _fmt_t(x: float) -> str:
@@ -251,8 +252,9 @@ def _saturation(data: np.ndarray, names, full_scale, lv):
 
 
 def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
-    """``(t, data, temp, filled, gaps)`` with the short gaps filled (see FILL_MAX), or None when
-    there are none to fill or they would be more than FILL_FRACTION of the recording."""
+    """``(t, data, temp, filled, gaps, pos)`` with the short gaps filled (see FILL_MAX; ``pos``: the
+    row each filled sample was inserted before, as ``np.insert`` takes it), or None when there
+    are none to fill or they would be more than FILL_FRACTION of the recording."""
     odd = _kernels.odd_intervals(np.ascontiguousarray(t), GAP_FACTOR * med)
     if odd.size == 0:
         return None
@@ -264,13 +266,23 @@ def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
     if total == 0 or total > FILL_FRACTION * len(t):
         return None
     pos = np.repeat(i + 1, k)  # insert before sample i + 1
-    q = np.concatenate([np.arange(1, kk + 1) for kk in k]) / np.repeat(k + 1, k)  # fraction across the gap
+    c = np.cumsum(k)
+    q = (np.arange(total) - np.repeat(c - k, k) + 1) / np.repeat(k + 1, k)  # fraction across the gap
     left = np.repeat(i, k)
     t2 = np.insert(t, pos, t[left] + (t[left + 1] - t[left]) * q)
     vals = data[left] + (data[left + 1] - data[left]) * q[:, None]
     data2 = np.asfortranarray(np.insert(data, pos, vals, axis=0))
     temp2 = None if temp is None else np.insert(temp, pos, temp[left] + (temp[left + 1] - temp[left]) * q)
-    return t2, data2, temp2, total, int(i.size)
+    return t2, data2, temp2, total, int(i.size), pos
+
+
+def _input_rows(src, a: int, b: int) -> tuple:
+    """Rows ``a:b`` of the rows analysed as ``(first, stop)`` in the input's sample numbers
+    (``src``: input row of each analysed row, -1 for an interpolated one; None: the same)."""
+    if src is None or b <= a:
+        return int(a), int(b)
+    real = src[a:b][src[a:b] >= 0]
+    return (int(real[0]), int(real[-1]) + 1) if real.size else (int(a), int(a))
 
 
 def _longest(n: int, breaks: np.ndarray, bad: np.ndarray | None):
@@ -550,29 +562,16 @@ def prepare(
         checks.append(Check("read_as", "info", "read as: " + "; ".join(f"{k} = {v}" for k, v in inferred.items()),
                             data={"inferred": {str(k): str(v) for k, v in inferred.items()}}))
     rate, breaks, drop = _timestamps(t, data, checks)
+    src = None  # input row of each row, where rows were dropped or interpolated ones inserted
     if drop.size:
         keep = np.ones(n, dtype=bool)
         keep[drop] = False
         t, data = t[keep], data[keep]
         temp = None if temp is None else temp[keep]
+        src = np.flatnonzero(keep)
         # break indices shift by the number of dropped rows before them
         breaks = breaks - np.searchsorted(drop, breaks)
         n = len(t)
-    if breaks.size:
-        filled = _fill_short_gaps(t, data, temp, 1.0 / rate)
-        if filled is not None:
-            t, data, temp, nfill, ngaps = filled
-            # the timestamps again, for what is left to split at; their findings replace the gaps
-            # line (the rate, jitter and the rest were found on the recording as it came)
-            again: list[Check] = []
-            _, breaks, _ = _timestamps(t, data, again)
-            checks[:] = [c for c in checks if c.code != "gaps"] + [c for c in again if c.code == "gaps"]
-            checks.append(Check("gaps_filled", "warning" if nfill > 0.01 * len(t) else "info",
-                                f"{ngaps} short gap(s) filled: {nfill} missing sample(s) ({100 * nfill / len(t):.2g} % "
-                                f"of the recording, at most {FILL_MAX} in a row) interpolated between their neighbours "
-                                "instead of splitting the recording there; the white-noise level of the curve, and N, "
-                                f"may be off by up to {75 * nfill / len(t):.2g} %", data={"gaps": ngaps, "samples": nfill}))
-            n = len(t)
     ch_checks: dict = {c: [] for c in want}
     bad = None
     L = max(16, int(round(rate)))  # 1 s windows for warm-up, motion and tilt
@@ -593,6 +592,29 @@ def prepare(
         ch_checks[c].append(Check("saturation", "warning", f"saturated: {how}; those samples are excluded", c,
                                   {"count": int(m.sum())}))
         bad = m if bad is None else (bad | m)
+    interpolated = None  # rows filled in (True), on the rows analysed
+    if breaks.size:
+        # after the checks that read values (NaN, saturation; quantisation below skips the filled
+        # rows): an interpolated sample is no reading of the sensor's
+        filled = _fill_short_gaps(t, data, temp, 1.0 / rate)
+        if filled is not None:
+            t, data, temp, nfill, ngaps, pos = filled
+            src = np.insert(np.arange(n) if src is None else src, pos, -1)
+            interpolated = src < 0
+            if bad is not None:  # a filled row between a bad one and another is bad
+                bad = np.insert(bad, pos, bad[pos - 1] | bad[np.minimum(pos, len(bad) - 1)])
+            wins = None  # the 1 s window sums were of the rows as they came
+            # the timestamps again, for what is left to split at; their findings replace the gaps
+            # line (the rate, jitter and the rest were found on the recording as it came)
+            again: list[Check] = []
+            _, breaks, _ = _timestamps(t, data, again)
+            checks[:] = [c for c in checks if c.code != "gaps"] + [c for c in again if c.code == "gaps"]
+            checks.append(Check("gaps_filled", "warning" if nfill > 0.01 * n else "info",
+                                f"{ngaps} short gap(s) filled: {nfill} missing sample(s) ({100 * nfill / n:.2g} % of the "
+                                f"recording, at most {FILL_MAX} in a row) interpolated between their neighbours instead "
+                                "of splitting the recording there; the white-noise level of the curve, and N, may be off "
+                                f"by up to {75 * nfill / n:.2g} %", data={"gaps": ngaps, "samples": nfill}))
+            n = len(t)
     a, b = _longest(n, breaks, bad)
     if b - a < min_samples:
         # the findings that cut the recording, in the message itself: a refusal is all a caller
@@ -605,17 +627,20 @@ def prepare(
             f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} of {n} samples "
             f"(need {min_samples})" + (": " + "; ".join(why) if why else "")
         )
+    # the stretch in the input's own sample numbers (rows dropped as duplicates and rows
+    # interpolated into gaps are not the input's)
+    first, stop = _input_rows(src, a, b)
     if (b - a) < n:
         frac = (b - a) / n
         sev = "warning" if frac < 0.9 else "info"
         checks.append(Check("stretch", sev,
-                            f"analysing the longest clean stretch: samples {a} to {b - 1}, "
+                            f"analysing the longest clean stretch: samples {first} to {stop - 1}, "
                             f"{(b - a) / rate:.6g} s ({100 * frac:.3g} % of the recording)",
-                            data={"first": a, "stop": b, "fraction": frac}))
+                            data={"first": first, "stop": stop, "fraction": frac}))
     rec = Recording(t[a:b], data[a:b], tuple(want), None if temp is None else temp[a:b],
                     recording.source, dict(recording.meta))
     # 1 s window sums (from the same pass as the levels unless the stretch is not the whole record)
-    ws, wq, wref = wins if (a == 0 and b == n) else _kernels.window_sums(rec.data, L)
+    ws, wq, wref = wins if (wins is not None and a == 0 and b == n) else _kernels.window_sums(rec.data, L)
     warm = {}
     blocks, blen = _blocks_from_windows(ws, wref, L, 200) if len(rec) >= 2000 else (None, None)
     for j, c in enumerate(want):
@@ -680,10 +705,12 @@ def prepare(
     # quantization and spectral lines
     qsteps, lines = {}, {}
     all_lines = spectral_lines(rec.data, rate)
+    filled_here = None if interpolated is None else interpolated[a:b]
     for j, c in enumerate(want):
         x = rec.data[:, j]
         sensor = sensor_of(c)
-        q = quantization_step(x)
+        # the step of the sensor's own readings: interpolated samples lie between its levels
+        q = quantization_step(x if filled_here is None or not filled_here.any() else x[~filled_here])
         qsteps[c] = q
         if q is not None:
             nq = q / np.sqrt(12.0 * rate)
@@ -702,4 +729,5 @@ def prepare(
             ch_checks[c].append(Check("periodic", "warning",
                                       f"periodic disturbance: spectral line(s) at {desc}; fitted as extra terms so they do not bias B",
                                       c, {"lines": ls}))
-    return Prepared(rec, rate, checks, ch_checks, lines, qsteps, (a, b), warm)
+    return Prepared(rec, rate, checks, ch_checks, lines, qsteps, _input_rows(src, a, b), warm,
+                    0 if filled_here is None else int(filled_here.sum()))

@@ -332,7 +332,9 @@ def test_short_gaps_are_filled_not_split_at():
     keep[:2] = keep[-2:] = True
     lost = Recording(rec.t[keep], rec.data[keep], rec.channels)
     p = checks.prepare(lost)
-    assert p.stretch == (0, len(rec)) and len(p.recording) == len(rec) and "gaps" not in codes(p.checks)
+    # the stretch in the input's sample numbers; the filled rows counted apart
+    assert p.stretch == (0, len(lost.t)) and len(p.recording) == len(rec) and "gaps" not in codes(p.checks)
+    assert p.interpolated == int((~keep).sum())
     np.testing.assert_allclose(p.recording.t, rec.t, atol=1e-9)
     np.testing.assert_array_equal(p.recording.data[keep], rec.data[keep])  # the kept samples untouched
     i = int(np.flatnonzero(~keep & np.roll(keep, 1) & np.roll(keep, -1))[0])  # a single lost sample
@@ -356,3 +358,31 @@ def test_long_gaps_and_too_many_short_ones_still_split():
     keep[:2] = keep[-2:] = True
     p = checks.prepare(Recording(rec.t[keep], rec.data[keep], rec.channels), min_samples=16)
     assert "gaps" in codes(p.checks) and "gaps_filled" not in codes(p.checks)
+
+
+def test_filled_samples_are_no_readings_for_saturation_and_quantisation():
+    # a coarse-LSB sensor (noise 0.5 LSB) losing 1 % of its samples: midpoints between levels
+    # made a false quantisation step (5e-20) and false rails (0.8 % of the data analysed)
+    rng = np.random.default_rng(7)
+    n, lsb = 200_000, 1e-3
+    data = np.column_stack([np.round(rng.normal(0, 0.5 * lsb, n) / lsb) * lsb for _ in range(3)])
+    rec = Recording(np.arange(n) / RATE, data, ("gx", "gy", "gz"))
+    keep = rng.random(n) > 0.01
+    keep[:2] = keep[-2:] = True
+    p = checks.prepare(Recording(rec.t[keep], rec.data[keep], rec.channels))
+    assert "gaps_filled" in codes(p.checks) and p.interpolated > 0
+    assert not any(c.code == "saturation" for lst in p.channel_checks.values() for c in lst)
+    assert p.stretch == (0, int(keep.sum()))
+    for c in ("gx", "gy", "gz"):
+        assert p.quant_step[c] == pytest.approx(lsb, rel=1e-6), p.quant_step
+
+
+def test_the_stretch_is_numbered_as_the_input():
+    # duplicates dropped and a backward step: the stretch is given in the input's rows
+    rec = _rec(n=20_000, seed=9)
+    t, d = rec.t.copy(), rec.data.copy()
+    t = np.insert(t, 100, t[100])  # a duplicated row (same time, same values): dropped
+    d = np.insert(d, 100, d[100], axis=0)
+    t[15_001:] -= 1.0  # time goes back after input row 15000
+    p = checks.prepare(Recording(t, d, rec.channels))
+    assert p.stretch == (0, 15_001)

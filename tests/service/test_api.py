@@ -146,6 +146,10 @@ def test_upload_in_the_wrong_field_or_without_a_boundary(srv, c, csv_small):
     assert r.status_code == 422 and "the file came in the form field 'wrongfield'; send it in the field 'file'" in r.text
     r = c.post("/api/v1/runs/upload", content=b"abc", headers={**srv.auth, "Content-Type": "multipart/form-data"})
     assert r.status_code == 400 and "without a boundary" in r.json()["detail"], r.text
+    # an HTML form's empty file input in another field is no file: the upload goes through
+    r = c.post("/api/v1/runs/upload", files={"file": ("static.csv", csv_small.read_bytes()), "notes": ("", b"")},
+               headers=srv.auth)
+    assert r.status_code == 201, r.text
 
 
 def test_upload_cut_short_is_400(srv, c, csv_small):

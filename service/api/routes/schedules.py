@@ -43,8 +43,11 @@ def _check(cron: str, tz: str | None) -> None:
 def _unique_name(session, name: str | None, schedule_id: int | None = None) -> None:
     if name is None:
         return
-    other = session.scalars(select(Schedule).where(Schedule.name == name)).first()
-    if other is not None and other.id != schedule_id:
+    q = select(Schedule).where(Schedule.name == name)
+    if schedule_id is not None:
+        q = q.where(Schedule.id != schedule_id)
+    other = session.scalars(q.order_by(Schedule.id)).first()
+    if other is not None:
         raise HTTPException(409, f"a schedule named {name!r} exists already (schedule {other.id})")
 
 
@@ -87,7 +90,9 @@ def update_schedule(schedule_id: PathId, body: ScheduleUpdate, session: SessionD
     sch = get_or_404(session, Schedule, schedule_id, "schedule")
     data = body.model_dump(exclude_unset=True)
     check_read_options(data.get("options"), "rundir")
-    _unique_name(session, data.get("name"), sch.id)
+    if data.get("name") != sch.name:  # (a database from before names were unique may hold two)
+        _unique_name(session, data.get("name"), sch.id)
+    retimed = any(k in data for k in ("cron", "at", "timezone"))
     if "cron" in data or "at" in data:
         try:
             sch.cron = cron_of(data.pop("cron", None), data.pop("at", None))
@@ -97,7 +102,8 @@ def update_schedule(schedule_id: PathId, body: ScheduleUpdate, session: SessionD
         if v is None and k in ("name", "duration_s", "analyse", "enabled"):
             raise HTTPException(422, f"{k} cannot be null")
         setattr(sch, k, v)
-    _check(sch.cron, sch.timezone)
+    if retimed:  # (disabling a schedule that never fires must stay possible)
+        _check(sch.cron, sch.timezone)
     session.commit()
     if (sc := _scheduler()) is not None:
         sc.put(sch)

@@ -242,7 +242,8 @@ async function renderDone(a, root, title, body, ctx) {
 
   const summary = h('dl', { class: 'kv', id: 'summary' },
     h('dt', {}, 'recording'), h('dd', {}, `${duration(r.duration_s)} at ${rate(r.rate_hz)}, ${count(r.samples)} samples analysed`,
-      r.input && r.input.samples !== r.samples ? ` (of ${count(r.input.samples)} in the file)` : ''),
+      r.input && r.input.samples !== r.samples ? ` (of ${count(r.input.samples)} in the file)` : '',
+      r.stretch && r.stretch.interpolated ? `, ${count(r.stretch.interpolated)} of them interpolated into short gaps` : ''),
     h('dt', {}, 'run'), h('dd', {}, run ? `${run.kind} run ${run.id}${run.format ? `, read as ${run.format}` : ''}${run.size_bytes ? `, ${bytes(run.size_bytes)}` : ''}` : `run ${a.run_id}`,
       device ? [', device ', h('strong', {}, device.name)] : ''),
     h('dt', {}, 'analysed'), h('dd', {}, `${when(a.finished_at)} by ${(r.software && r.software.name) || 'imunoise'} ${(r.software && r.software.version) || ''}`),
