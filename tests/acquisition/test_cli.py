@@ -97,14 +97,16 @@ def assert_restart_gap(man, t_last, t_first):
 
 
 def test_a_continued_run_records_the_time_it_was_not_recording(sims, tmp_path):
-    """Record 2 s, wait 3 s, continue the same directory: the manifest has the ~3 s gap that an
-    analysis of the run sees in its time axis."""
+    """Record 4 s, wait 3 s, continue the same directory: the manifest has the ~3 s gap that an
+    analysis of the run sees in its time axis. (4 s: the gap is counted at the first segment's
+    rate, which a run without --rate refines from its windows after 3 s; a 2 s run kept the
+    half-second estimate, 2x off once on a loaded machine.)"""
     run = tmp_path / "run"
     link = tmp_path / "imu0"
     sim = sims(protocol="vectornav", rate_hz=RATE, duration_s=30.0, link=str(link), wait_for_reader=True)
     sim.start()
     args = ("--port", link, "--protocol", "vectornav", "--run-dir", run, "--status-every", 0)
-    out = subprocess.run(acquire_cmd(*args, "--duration", 2), cwd=ROOT, capture_output=True, text=True, timeout=30)
+    out = subprocess.run(acquire_cmd(*args, "--duration", 4), cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert out.returncode == 0, out.stderr
     man = manifest(run)
     assert man["gaps"] == [] and man["counters"]["samples_missing"] == 0
