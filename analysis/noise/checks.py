@@ -253,8 +253,9 @@ def _saturation(data: np.ndarray, names, full_scale, lv):
 
 def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
     """``(t, data, temp, filled, gaps, pos)`` with the short gaps filled (see FILL_MAX; ``pos``: the
-    row each filled sample was inserted before, as ``np.insert`` takes it), or None when there
-    are none to fill or they would be more than FILL_FRACTION of the recording."""
+    row each filled sample was inserted before, as ``np.insert`` takes it); None when there are
+    none to fill; the number of samples they lack when that is more than FILL_FRACTION of the
+    recording (nothing filled)."""
     odd = _kernels.odd_intervals(np.ascontiguousarray(t), GAP_FACTOR * med)
     if odd.size == 0:
         return None
@@ -263,8 +264,10 @@ def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
     ok = (k >= 1) & (k <= FILL_MAX) & (np.abs(dt - (k + 1) * med) <= 0.25 * med)
     i, k = odd[ok], k[ok]
     total = int(k.sum())
-    if total == 0 or total > FILL_FRACTION * len(t):
+    if total == 0:
         return None
+    if total > FILL_FRACTION * len(t):
+        return total  # too many to fill: the caller says so
     pos = np.repeat(i + 1, k)  # insert before sample i + 1
     c = np.cumsum(k)
     q = (np.arange(total) - np.repeat(c - k, k) + 1) / np.repeat(k + 1, k)  # fraction across the gap
@@ -597,6 +600,12 @@ def prepare(
         # after the checks that read values (NaN, saturation; quantisation below skips the filled
         # rows): an interpolated sample is no reading of the sensor's
         filled = _fill_short_gaps(t, data, temp, 1.0 / rate)
+        if isinstance(filled, int):
+            checks.append(Check("gaps_not_filled", "info",
+                                f"the short gaps lack {filled} samples, {100 * filled / n:.2g} % of the recording: over the "
+                                f"{100 * FILL_FRACTION:g} % that may be interpolated, so the recording is split at them",
+                                data={"samples": filled}))
+            filled = None
         if filled is not None:
             t, data, temp, nfill, ngaps, pos = filled
             src = np.insert(np.arange(n) if src is None else src, pos, -1)

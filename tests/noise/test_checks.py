@@ -358,6 +358,8 @@ def test_long_gaps_and_too_many_short_ones_still_split():
     keep[:2] = keep[-2:] = True
     p = checks.prepare(Recording(rec.t[keep], rec.data[keep], rec.channels), min_samples=16)
     assert "gaps" in codes(p.checks) and "gaps_filled" not in codes(p.checks)
+    said = [c for c in p.checks if c.code == "gaps_not_filled"]
+    assert said and said[0].data["samples"] == int((~keep).sum()) and "so the recording is split at them" in said[0].message
 
 
 def test_filled_samples_are_no_readings_for_saturation_and_quantisation():
