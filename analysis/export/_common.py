@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 from analysis.errors import ImunoiseError
 from analysis.noise.model import TERMS, si_unit
-from analysis.types import SI_UNIT
+from analysis.types import SI_UNIT, sensor_of
 
 SCHEMA_PREFIX = "imunoise.analysis/"
 SCHEMA = SCHEMA_PREFIX + "1"  # the one version these writers read
@@ -397,14 +397,15 @@ class Context:
             return v, "fit", None
         reason = reason or "the fit gave no value"
         hi = t.get("hi") if isinstance(t, dict) else None  # a number or None (checked in __init__)
-        hi = float(hi) if hi is not None and math.isfinite(float(hi)) and float(hi) > 0 else None
+        hi = None if hi is None else float(hi)
+        hi = hi if hi is not None and math.isfinite(hi) and hi > 0 else None
         if self.missing_policy in ("slope", "bound"):
             s = self._slope(ch, term)
             if s is not None and hi is not None and s > hi:
                 # the slope reading is an upper bound (the curve's floor holds the other terms
                 # too); above the fit's own 95 % limit it contradicts the fit: the limit is the
                 # tighter, still conservative number (a white-noise-only run gave B 2.6x its limit)
-                return hi, "upper", (f"{reason}; its slope reading {fnum(s)} {SI_UNITS[ch_sensor(channel)][term]} "
+                return hi, "upper", (f"{reason}; its slope reading {fnum(s)} {SI_UNITS[sensor_of(channel)][term]} "
                                      "is above the fit's 95 % upper limit")
             if s is not None:
                 return s, "slope", reason
@@ -519,11 +520,6 @@ class Context:
                 + (" [accepted: exported anyway]" if code in WRONG_NUMBERS else "")
                 for code, c, m in self.warnings]
         return out
-
-
-def ch_sensor(channel: str) -> str:
-    """"gyro" or "accel" for a channel name of SENSOR_CHANNELS."""
-    return next(s for s, chans in SENSOR_CHANNELS.items() if channel in chans)
 
 
 def analysis_warnings(result: dict) -> list[tuple[str, str | None, str]]:

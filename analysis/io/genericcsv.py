@@ -228,7 +228,7 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
     for kind, opt, table in (("gyro", gyro_unit, GYRO_UNITS), ("accel", accel_unit, ACCEL_UNITS),
                              ("time", time_unit, TIME_UNITS)):
         if opt is not None:
-            u = _canon_unit(opt)
+            u = canonical_unit(opt)
             if u not in table:
                 raise InputError(path, f"unknown {kind} unit {opt!r}; use one of {', '.join(table)}")
             units[kind] = u
@@ -327,9 +327,6 @@ def _accel_factor(unit: str, g0: float) -> float:
     return 1.0 if unit == "m/s^2" else g0 * G_UNITS[unit]
 
 
-_canon_unit = canonical_unit  # (analysis.si: the readers of other formats spell units the same way)
-
-
 def _unique(names: list[str]) -> list[str]:
     seen: dict[str, int] = {}
     out = []
@@ -353,7 +350,7 @@ def write(rec: Recording, path, *, columns=None, time_unit: str = "s", gyro_unit
     """
     from analysis.io.imucsv import round_significant, write_table
 
-    gyro_unit, accel_unit, time_unit = _canon_unit(gyro_unit), _canon_unit(accel_unit), _canon_unit(time_unit)
+    gyro_unit, accel_unit, time_unit = canonical_unit(gyro_unit), canonical_unit(accel_unit), canonical_unit(time_unit)
     if gyro_unit not in GYRO_UNITS or accel_unit not in ACCEL_UNITS or time_unit not in TIME_UNITS:
         raise InputError(path, "unknown unit for the generic CSV writer")
     cmap = _parse_columns(columns)

@@ -47,9 +47,6 @@ GAP_FACTOR = 1.5  # an interval longer than this many median intervals is a gap
 # and 0.75 f high at long taus (-1.5 % / +1.5 % at f = 2 %, measured; N from the fit +0.1-0.4 %).
 FILL_MAX = 10
 FILL_FRACTION = 0.03
-# IMU sample rates: 1 Hz (averaged logs of navigation-grade units) to 100 kHz; outside, the
-# timestamps are almost surely in another unit than seconds (ms, us, ns)
-RATE_RANGE_HZ = PLAUSIBLE_RATE_HZ
 
 
 @dataclass
@@ -125,7 +122,7 @@ def _time_unit_suspect(rate: float, med: float) -> Check:
     """The warning for a sample rate no IMU has: read in seconds, timestamps in ms, us or ns make
     every tau 1e3-1e9 times too long, so N comes out sqrt(f) times and K 1/sqrt(f) times its true
     value (ADEV is unchanged, tau is scaled by f; IEEE Std 952 slopes)."""
-    lo, hi = RATE_RANGE_HZ
+    lo, hi = PLAUSIBLE_RATE_HZ
     if rate < lo:
         unit = guess_time_unit(med)  # the unit that makes the rate an IMU's (1000 is us at 1 kHz)
         unit = unit if unit != "s" else "ms"
@@ -165,7 +162,8 @@ def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
     jitter = float(np.std(reg) / med) if reg.size > 1 else 0.0
     msg = f"sample rate {rate:.6g} Hz from {n} timestamps (median interval {med * 1e3:.6g} ms, jitter {100 * jitter:.2g} %)"
     checks.append(Check("rate", "info", msg, data={"rate_hz": rate, "jitter": jitter}))
-    if not (RATE_RANGE_HZ[0] <= rate <= RATE_RANGE_HZ[1]):
+    # outside the rates any IMU has, the timestamps are almost surely not in seconds (ms, us, ns)
+    if not (PLAUSIBLE_RATE_HZ[0] <= rate <= PLAUSIBLE_RATE_HZ[1]):
         checks.append(_time_unit_suspect(rate, med))
     if jitter > 0.05:
         checks.append(Check("jitter", "warning",
