@@ -149,7 +149,7 @@ class Timebase:
         if not self._rate_checked and self._mode == "host":
             # too short a connection to judge the configured rate by: keep it for these samples
             # and check again on the next connection
-            measured = self._warm_up(estimate_only=True)
+            measured = self._estimate()
             if measured is not None:
                 self._check_nominal(measured, "the arrival times")
             out = self._drain_pending(np.inf) if self.rate is not None else None
@@ -203,7 +203,7 @@ class Timebase:
         if not self._rate_checked:
             # a configured rate: hold the first half second too, and check it against the arrivals
             early = self._before_silence()
-            measured = self._warm_up(estimate_only=True)
+            measured = self._estimate()
             if measured is None:
                 return early if early is not None else (vals[:0], np.empty(0), np.empty(0))
             self._check_nominal(measured, "the arrival times")
@@ -417,15 +417,16 @@ class Timebase:
         self._conn_k += int(len(dd) + miss.sum())
 
     # -- host clock -----------------------------------------------------------------------------
-    def _warm_up(self, force: bool = False, estimate_only: bool = False):
-        """Estimate the rate from the held-back batches; True once it is known (with
-        ``estimate_only``: the estimate, or None while there is none, ``self.rate`` untouched)."""
-        if estimate_only:
-            keep, self.rate = self.rate, None
-            try:
-                return self.rate if self._warm_up(force) else None
-            finally:
-                self.rate = keep
+    def _warm_up(self, force: bool = False) -> bool:
+        """Set the rate from the held-back batches (:meth:`_estimate`); True once it is known."""
+        r = self._estimate(force)
+        if r is not None:
+            self.rate = r
+        return self.rate is not None
+
+    def _estimate(self, force: bool = False) -> float | None:
+        """The rate the held-back batches give (None while they are too few; ``force``: from
+        whatever there is)."""
         n = np.array([len(p[0]) + (0 if p[2] is None else int(p[2].sum())) for p in self._pending])
         h = np.array([p[1] for p in self._pending])
         k = np.cumsum(n) - 1  # index of each batch's last sample
@@ -439,12 +440,12 @@ class Timebase:
             b = np.flatnonzero(h >= mid)
             ia, ib = a[np.argmin(late[a])], b[np.argmin(late[b])]
             r1 = (k[ib] - k[ia]) / (h[ib] - h[ia]) if h[ib] - h[ia] >= 0.5 * self.WARMUP_S else r0
-            self.rate = float(r1 if 0.5 < r1 / r0 < 2.0 else r0)
-        elif (span >= self.WARMUP_S or force) and span > 0 and k[-1] - k[0] >= 1:
-            self.rate = float((k[-1] - k[0]) / span)
-        elif force and k[-1] >= 1 and span > 0:
-            self.rate = float(k[-1] / span)
-        return self.rate is not None
+            return float(r1 if 0.5 < r1 / r0 < 2.0 else r0)
+        if (span >= self.WARMUP_S or force) and span > 0 and k[-1] - k[0] >= 1:
+            return float((k[-1] - k[0]) / span)
+        if force and k[-1] >= 1 and span > 0:
+            return float(k[-1] / span)
+        return None
 
     def _host(self, vals: np.ndarray, h: float, extra=None, ahead=()) -> np.ndarray:
         r = self.rate
