@@ -65,15 +65,11 @@ def no_samples(dev: Device | None, counters: dict | None, st: dict, run_dir) -> 
             return (f"no samples: port {port} of {who} was absent the whole run; the recorder kept trying to open "
                     f"it (connect the device, or correct the device's port)")
         return f"no samples: port {port} of {who} could not be opened during the run" + (f": {why[:200]}" if why else "")
-    frames = int(c.get("frames_ok") or 0)
     proto = (dev.protocol if dev is not None else st.get("protocol")) or "the protocol's"
     from acquisition.recorder import silent_reason  # the service depends on acquisition (its recorder)
 
-    if not frames:
-        return silent_reason(who, port, proto, c, baud=dev.baud if dev is not None else None)
-    hint = ("; without the device's rate_hz the recorder holds back a connection's first second: record longer "
-            "or set rate_hz") if dev is not None and not dev.rate_hz else ""
-    return f"no samples: {who} sent {frames} valid {proto} frame(s) on port {port} but none was recorded{hint}"
+    # (the run has no sample: the counters say nothing was written, whatever they hold)
+    return silent_reason(who, port, proto, {**c, "samples_written": 0}, baud=dev.baud if dev is not None else None)
 
 
 def device_config(acq, dev: Device):
