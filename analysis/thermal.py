@@ -130,10 +130,35 @@ def _plateaus(ts, T, idx, n_samples, tolerance_c, min_duration_s, settle_s) -> l
 
 
 def _bins(ts, T, idx, n_samples, width) -> list[Segment]:
+    """Contiguous stretches of each bin of ``width`` degC. Where the temperature crosses a bin's
+    edge its noise makes the seconds flicker between the two bins: a stretch shorter than
+    MIN_BIN_S joins the stretch before it (the first joins the one after), so consecutive bins
+    meet without a gap; stretches of the same bin that then touch are one."""
     k = np.floor(T / width).astype(np.int64)
     edges = np.flatnonzero(np.r_[True, np.diff(k) != 0, True])
+    runs = [[int(a), int(b), int(k[a])] for a, b in zip(edges[:-1], edges[1:])]
+
+    def long(r):
+        return ts[r[1] - 1] + 1.0 - ts[r[0]] >= MIN_BIN_S
+
+    merged: list[list[int]] = []
+    pending = None  # short stretches before the first long one
+    for r in runs:
+        if long(r) or not merged:
+            if not long(r):
+                pending = r if pending is None else [pending[0], r[1], pending[2]]
+                continue
+            if pending is not None:
+                r = [pending[0], r[1], r[2]]
+                pending = None
+            if merged and merged[-1][2] == r[2]:
+                merged[-1][1] = r[1]
+            else:
+                merged.append(r)
+        else:
+            merged[-1][1] = r[1]
     out = []
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b, _ in merged:
         if ts[b - 1] + 1.0 - ts[a] < MIN_BIN_S:
             continue
         seg_T = T[a:b]
@@ -212,9 +237,91 @@ def segment(t, temp, *, method: str = "auto", tolerance_c: float = 0.5, min_dura
     return Segmentation("bins", reason, bin_width_c=float(bin_width_c), segments=bins, **base)
 
 
+def options_from(bins="auto", tolerance_c: float = 0.5, min_plateau_s: float = 1200.0, settle_s: float = 300.0,
+                 bias_degree: int | None = None, compensate: bool = True) -> dict:
+    """The keyword options of :func:`analyze_by_temperature` from the segmentation options as the
+    command line (``--bins``, ``--tolerance``, ...) and the service (``bins``, ``tolerance_c``, ...)
+    give them: ``bins`` is ``"auto"``, ``"plateaus"`` or a bin width in degC. ValueError (one line
+    naming the option) for a bad value."""
+    b = str(bins).strip().lower() if isinstance(bins, str) else bins
+    opts = {"tolerance_c": float(tolerance_c), "min_duration_s": float(min_plateau_s), "settle_s": float(settle_s),
+            "compensate": bool(compensate), "bias_degree": bias_degree}
+    if b in ("auto", "plateaus"):
+        opts["method"] = b
+    else:
+        try:
+            w = float(b)
+        except (TypeError, ValueError):
+            raise ValueError(f"bins {bins!r}: expected auto, plateaus or a bin width in degC") from None
+        if not (w > 0 and math.isfinite(w)):
+            raise ValueError(f"bins {bins!r}: the bin width must be a positive number of degC")
+        opts.update(method="bins", bin_width_c=w)
+    for name, v in (("tolerance", opts["tolerance_c"]), ("min_plateau", opts["min_duration_s"])):
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(f"{name} must be a positive number, not {v:g}")
+    if not (opts["settle_s"] >= 0 and math.isfinite(opts["settle_s"])):
+        raise ValueError(f"settle must be >= 0 s, not {opts['settle_s']:g}")
+    if bias_degree is not None and (isinstance(bias_degree, bool) or int(bias_degree) != bias_degree
+                                    or not 0 <= int(bias_degree) <= 5):
+        raise ValueError(f"bias_degree must be an integer from 0 to 5, not {bias_degree!r}")
+    return opts
+
+
 def model_avar(terms: dict, tau: float) -> float:
     """The fitted IEEE Std 952 model at tau (estimated terms only; upper limits count as 0)."""
     return float(avar(tau, **{k: float((terms.get(k) or {}).get("value") or 0.0) for k in TERMS}))
+
+
+def _value(terms: dict | None, k: str) -> float:
+    return float(((terms or {}).get(k) or {}).get("value") or 0.0)
+
+
+def barnes_b1_flicker(m: float) -> float:
+    """Barnes' bias function B1(M, mu=0) for flicker frequency noise: the expected variance of M
+    adjacent averages about their own mean over the Allan variance at their tau,
+    ``M ln M / (2 (M - 1) ln 2)`` (NIST TN 1318, Barnes et al. 1969); 1 for M <= 2."""
+    if m <= 2.0:
+        return 1.0
+    return m * math.log(m) / (2.0 * (m - 1.0) * math.log(2.0))
+
+
+def mean_sd(terms: dict, duration_s: float, t_start_s: float, run_s: float, slow_terms: dict | None = None) -> float:
+    """Standard uncertainty of a segment's mean as the bias at its temperature (module docstring,
+    step 2), from the fitted noise model.
+
+    ``var = 3 Q^2/T^2 + N^2/T + B1(M, 0) (2 ln 2/pi) B^2 + K^2 (t_0 + T/3) + R^2 T^2/2`` for a
+    segment of duration T starting t_0 after the recording's start, in a recording of run_s:
+
+    - Q, N: the Allan variance at tau = T, which for white noise is exactly the variance of a
+      T-average (N^2/T);
+    - B (flicker): a mean has no finite variance about a "true" level (1/f power grows without
+      bound at low frequency); the variance about the recording's own long-term level is the
+      Allan variance times Barnes' B1(M, mu=0) for the M = run_s/T averages the run holds;
+    - K (random walk): the bias has wandered since the recording began; a Brownian motion from 0
+      averaged over [t_0, t_0 + T] has variance K^2 (t_0 + T/3), so later segments are less sure;
+    - R: the Allan variance at T.
+
+    ``slow_terms``: where given (the temperature-compensated whole run, which reaches taus a
+    segment does not), its B and K replace the segment's own.
+    """
+    T = max(float(duration_s), 1e-12)
+    Q, N, R = (_value(terms, k) for k in "QNR")
+    src = slow_terms if slow_terms else terms
+    B, K = _value(src, "B"), _value(src, "K")
+    if slow_terms and not B:
+        B = _value(terms, "B")
+    m = max(run_s / T, 1.0)
+    return math.sqrt(3.0 * Q**2 / T**2 + N**2 / T + barnes_b1_flicker(m) * (2.0 * math.log(2.0) / math.pi) * B**2
+                     + K**2 * (max(t_start_s, 0.0) + T / 3.0) + R**2 * T**2 / 2.0)
+
+
+def _set_mean_sd(segments: list[dict], run_s: float, slow: dict | None) -> None:
+    for s in segments:
+        for c, ch in s["channels"].items():
+            mean = ch["mean"]["value"]
+            sd = mean_sd(ch["terms"], s["duration_s"], s["t_start_s"], run_s, (slow or {}).get(c))
+            ch["mean"].update({"lo": None if mean is None else mean - Z95 * sd,
+                               "hi": None if mean is None else mean + Z95 * sd, "sd": sd})
 
 
 def _wls_poly(x, y, sd, degree):
@@ -263,41 +370,33 @@ def analyze_by_temperature(recording: Recording, *, method: str = "auto", tolera
                         None if recording.temp is None else recording.temp[s.start:s.stop], source=src)
         doc = analyze(sub, **options)
         rate = rate or doc["rate_hz"]
-        chans = {}
-        for c, ch in doc["channels"].items():
-            dur = doc["duration_s"]
-            sd = math.sqrt(max(model_avar(ch["terms"], dur), 0.0))
-            mean = ch.get("mean")
-            # the segment's whole channel block (terms, slope reading, fit, checks: what the exports
-            # read), with the mean as the bias at this temperature and its interval
-            chans[c] = {**ch, "mean": {"value": mean, "lo": None if mean is None else mean - Z95 * sd,
-                                       "hi": None if mean is None else mean + Z95 * sd, "sd": sd, "unit": ch["unit"]}}
+        # the segment's whole channel block (terms, slope reading, fit, checks: what the exports
+        # read), with the mean as the bias at this temperature (its interval: _set_mean_sd)
+        chans = {c: {**ch, "mean": {"value": ch.get("mean"), "unit": ch["unit"]}} for c, ch in doc["channels"].items()}
         segments.append({"temp_c": s.temp_c, "temp_lo_c": s.temp_lo_c, "temp_hi_c": s.temp_hi_c,
                          "direction": s.direction, "t_start_s": float(recording.t[s.start] - recording.t[0]),
                          "t_end_s": float(recording.t[s.stop - 1] - recording.t[0]), "duration_s": doc["duration_s"],
                          "samples": doc["samples"], "checks": doc.get("checks", []), "channels": chans})
     prog(0.8, "trends")
-    temps = np.array([s["temp_c"] for s in segments])
+    run_s = float(recording.t[-1] - recording.t[0]) if len(recording.t) > 1 else 0.0
+    _set_mean_sd(segments, run_s, None)
     deg = min(2, len(segments) - 1) if bias_degree is None else int(bias_degree)
-    trends, bias_models = {}, {}
+    trends, bias_models = _bias_trends(segments, recording.channels, deg)
+    compensated = None
+    if compensate and bias_models and recording.temp is not None:
+        prog(0.85, "the temperature-compensated run")
+        compensated = _compensated(recording, bias_models, deg, options)
+        # the bias intervals again with the whole run's B and K (a segment cannot see the slow
+        # terms), and the polynomial refitted with them; the compensated run keeps the first fit
+        _set_mean_sd(segments, run_s, {c: ch["terms"] for c, ch in compensated["channels"].items()})
+        trends, _ = _bias_trends(segments, recording.channels, deg)
+        compensated["bias_sd_from"] = "this run's B and K"
+    temps = np.array([s["temp_c"] for s in segments])
     for c in recording.channels:
-        tr = {}
+        tr = trends[c]
         ok = [i for i, s in enumerate(segments) if c in s["channels"] and s["channels"][c]["mean"]["value"] is not None
               and s["channels"][c]["mean"]["sd"] > 0]
         unit = SI_UNIT[sensor_of(c)]
-        if len(ok) >= deg + 1 and deg >= 0:
-            x = temps[ok]
-            y = np.array([segments[i]["channels"][c]["mean"]["value"] for i in ok])
-            sd = np.array([segments[i]["channels"][c]["mean"]["sd"] for i in ok])
-            coef, cov, chi2, dof = _wls_poly(x, y, sd, deg)
-            bias_models[c] = coef
-            tr["bias"] = {"model": "polynomial", "degree": deg, "coeffs": [float(v) for v in coef],
-                          "cov": [[float(v) for v in row] for row in cov], "unit": unit, "per": "degC",
-                          "chi2": chi2, "dof": int(dof),
-                          "table": [{"temp_c": float(temps[i]), **{k: segments[i]["channels"][c]["mean"][k]
-                                                                   for k in ("value", "lo", "hi")}} for i in ok]}
-        else:
-            tr["bias"] = {"model": None, "reason": f"{len(ok)} segment(s) with a bias: a degree-{deg} polynomial needs {deg + 1}"}
         for T in ("N", "B", "K"):
             pts = [(temps[i], segments[i]["channels"][c]["terms"][T]) for i in range(len(segments))
                    if c in segments[i]["channels"]]
@@ -315,21 +414,61 @@ def analyze_by_temperature(recording: Recording, *, method: str = "auto", tolera
                 tr[T] = {"per_degC": None, "p_no_dependence": None,
                          "reason": f"{len(est)} segment(s) estimate {T} (a trend needs 3)"}
         tr["hysteresis"] = _hysteresis(segments, c, 2.0 * tolerance_c)
-        trends[c] = tr
-    compensated = None
-    if compensate and bias_models and recording.temp is not None:
-        prog(0.85, "the temperature-compensated run")
-        compensated = _compensated(recording, bias_models, deg, options)
     prog(1.0, "done")
+    ts, T, _ = _per_second(recording.t, np.asarray(recording.temp, dtype=float))
     return {
         "schema": SCHEMA, "source": src, "rate_hz": rate, "duration_s": float(recording.t[-1] - recording.t[0]),
         "segmentation": {"method": seg.method, "reason": seg.reason, "tolerance_c": seg.tolerance_c,
                          "min_duration_s": seg.min_duration_s, "settle_s": seg.settle_s, "bin_width_c": seg.bin_width_c,
                          "segments": len(segments)},
+        "profile": _profile(ts - recording.t[0], T),
         "segments": segments, "trends": trends, "compensated": compensated, "confidence": 0.95,
-        "bias_uncertainty": "the 95 % interval of each segment's mean: +-1.96 sigma_A(T) of the fitted model at T = "
-                            "the segment's duration (not std/sqrt(n), which holds for white noise only)",
+        "bias_uncertainty": "the 95 % interval of each segment's mean: +-1.96 sd, sd^2 = 3Q^2/T^2 + N^2/T + B1(M,0) "
+                            "(2 ln 2/pi) B^2 + K^2 (t_0 + T/3) + R^2 T^2/2 of the fitted model (T the segment's "
+                            "duration, t_0 its start, M the run's length over T; B and K from the compensated "
+                            "whole run when there is one): not std/sqrt(n), which holds for white noise only",
     }
+
+
+#: points of the temperature profile kept in the document (for its plot)
+PROFILE_POINTS = 2000
+
+
+def _profile(ts, T) -> dict:
+    """The temperature against time for plotting: whole-second means, averaged in blocks so that at
+    most PROFILE_POINTS remain."""
+    k = max(1, math.ceil(len(T) / PROFILE_POINTS))
+    m = len(T) // k * k
+    t_b, T_b = ts[:m].reshape(-1, k).mean(axis=1), T[:m].reshape(-1, k).mean(axis=1)
+    if m < len(T):
+        t_b, T_b = np.r_[t_b, ts[m:].mean()], np.r_[T_b, T[m:].mean()]
+    return {"t_s": [round(float(x), 3) for x in t_b], "temp_c": [round(float(x), 4) for x in T_b], "block_s": float(k),
+            "unit": "degC"}
+
+
+def _bias_trends(segments: list[dict], channels, deg: int) -> tuple[dict, dict]:
+    """Per channel {"bias": the weighted polynomial with its table}, and the coefficients."""
+    temps = np.array([s["temp_c"] for s in segments])
+    trends, models = {}, {}
+    for c in channels:
+        ok = [i for i, s in enumerate(segments) if c in s["channels"] and s["channels"][c]["mean"]["value"] is not None
+              and s["channels"][c]["mean"]["sd"] > 0]
+        unit = SI_UNIT[sensor_of(c)]
+        if len(ok) >= deg + 1 and deg >= 0:
+            x = temps[ok]
+            y = np.array([segments[i]["channels"][c]["mean"]["value"] for i in ok])
+            sd = np.array([segments[i]["channels"][c]["mean"]["sd"] for i in ok])
+            coef, cov, chi2, dof = _wls_poly(x, y, sd, deg)
+            models[c] = coef
+            bias = {"model": "polynomial", "degree": deg, "coeffs": [float(v) for v in coef],
+                    "cov": [[float(v) for v in row] for row in cov], "unit": unit, "per": "degC",
+                    "chi2": chi2, "dof": int(dof),
+                    "table": [{"temp_c": float(temps[i]), **{k: segments[i]["channels"][c]["mean"][k]
+                                                             for k in ("value", "lo", "hi")}} for i in ok]}
+        else:
+            bias = {"model": None, "reason": f"{len(ok)} segment(s) with a bias: a degree-{deg} polynomial needs {deg + 1}"}
+        trends[c] = {"bias": bias}
+    return trends, models
 
 
 def _hysteresis(segments: list[dict], c: str, within_c: float) -> list[dict]:
@@ -364,7 +503,8 @@ def _compensated(recording: Recording, models: dict, degree: int, options: dict)
     doc = analyze(Recording(recording.t, data, recording.channels, recording.temp, source=recording.source), **options)
     return {"applied": True, "model": f"each channel's bias(T) polynomial of degree {degree} (trends.CH.bias), "
                                       "subtracted at each sample's temperature",
-            "channels": {c: {k: ch.get(k) for k in ("terms", "tau", "adev", "lo", "hi", "checks")}
+            "channels": {c: {k: ch.get(k) for k in ("sensor", "unit", "terms", "tau", "adev", "lo", "hi", "fit", "slope",
+                                                    "checks")}
                          for c, ch in doc["channels"].items()},
             "duration_s": doc["duration_s"], "samples": doc["samples"]}
 

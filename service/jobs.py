@@ -190,6 +190,20 @@ def _scrub_all(o: Any):
     return o
 
 
+def pipeline_options(options: dict) -> dict:
+    """A request's analysis options as analysis.pipeline.analyze_path takes them: by_temperature
+    true and the segmentation options (schemas.THERMAL_OPTIONS) become its by_temperature={...}."""
+    from imunoise.service.schemas import THERMAL_OPTIONS
+
+    options = dict(options)
+    thermal = {k: options.pop(k) for k in THERMAL_OPTIONS if k in options}
+    if options.pop("by_temperature", False):
+        from imunoise.analysis.thermal import options_from
+
+        options["by_temperature"] = options_from(**thermal)
+    return options
+
+
 def execute_analysis(analysis_id: int) -> str:
     """Run analysis ``analysis_id`` if it is still queued; returns its final state.
 
@@ -218,6 +232,7 @@ def execute_analysis(analysis_id: int) -> str:
                 options["read_options"] = {**run.read_options, **(options.get("read_options") or {})}
         if not path.exists():
             raise ImunoiseError(f"the recording of run {run.id} is missing from the data directory")
+        options = pipeline_options(options)
         pipeline = load("pipeline")
         beat.report(0.0, "analysing")
         result = pipeline.analyze_path(str(path), fmt, progress=lambda f, msg: beat.report(f, scrub(str(msg))), **options)

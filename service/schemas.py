@@ -232,7 +232,18 @@ ANALYSIS_OPTIONS: dict[str, str] = {
     "fit_lines": "true or false",
     "terms": "a non-empty list of Q, N, B, K, R",
     "read_options": "an object of the reader's options, e.g. {\"topic\": \"/imu0\"}",
+    # the analysis by temperature (imunoise.thermal/1, issue #19) and its segmentation options,
+    # those of imunoise.analysis.thermal.options_from
+    "by_temperature": "true or false",
+    "bins": "auto, plateaus or a bin width in degC (> 0)",
+    "tolerance_c": "a number of degC > 0",
+    "min_plateau_s": "a number of s > 0",
+    "settle_s": "a number of s >= 0",
+    "bias_degree": "an integer from 0 to 5",
+    "compensate": "true or false",
 }
+#: the options that apply only with by_temperature true
+THERMAL_OPTIONS = ("bins", "tolerance_c", "min_plateau_s", "settle_s", "bias_degree", "compensate")
 _OPTION_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 
 
@@ -241,8 +252,16 @@ def _is_num(x) -> bool:
 
 
 def _option_ok(k: str, v: Any) -> bool:
-    if k in ("trim_warmup", "fit_lines"):
+    if k in ("trim_warmup", "fit_lines", "by_temperature", "compensate"):
         return isinstance(v, bool)
+    if k == "bins":
+        return v in ("auto", "plateaus") or (_is_num(v) and v > 0)
+    if k in ("tolerance_c", "min_plateau_s"):
+        return _is_num(v) and v > 0
+    if k == "settle_s":
+        return _is_num(v) and v >= 0
+    if k == "bias_degree":
+        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 5
     if k == "channels":
         return (isinstance(v, str) and bool(v.strip())) or (
             isinstance(v, list) and bool(v) and all(isinstance(c, str) and c.strip() for c in v))
@@ -268,6 +287,9 @@ def _analysis_options(v: dict[str, Any] | None) -> dict[str, Any] | None:
             raise ValueError(f"not an analysis option: {k[:64]!r}; valid options: {', '.join(ANALYSIS_OPTIONS)}")
         if not _option_ok(k, x):
             raise ValueError(f"analysis option {k!r} must be {ANALYSIS_OPTIONS[k]}, not {_short(x)}")
+    for k in THERMAL_OPTIONS:
+        if k in (v or {}) and (v or {}).get("by_temperature") is not True:
+            raise ValueError(f"analysis option {k!r} segments an analysis by temperature: it needs by_temperature true")
     return v
 
 
@@ -296,7 +318,20 @@ OPTIONS_SCHEMA: dict[str, Any] = {
         "read_options": {"type": "object", "propertyNames": {"pattern": _OPTION_KEY.pattern, "not": {"const": "progress"}},
                          "description": "The reader's options (each format's in docs/readers.md); a name the reader "
                                         "does not take is a 422 naming the ones it takes."},
+        "by_temperature": {"type": "boolean", "description": "Analyse per temperature segment (imunoise.thermal/1: "
+                                                             "plateaus of a step profile or bins of a ramp)."},
+        "bins": {"anyOf": [{"enum": ["auto", "plateaus"]}, _POSITIVE],
+                 "description": "auto (default), plateaus, or the width of a ramp's bins in degC."},
+        "tolerance_c": {**_POSITIVE, "description": "A plateau stays within +- this, degC (default 0.5)."},
+        "min_plateau_s": {**_POSITIVE, "description": "The shortest plateau kept, s (default 1200)."},
+        "settle_s": {"type": "number", "minimum": 0, "description": "Dropped at each plateau's start, s (default 300)."},
+        "bias_degree": {"type": "integer", "minimum": 0, "maximum": 5,
+                        "description": "Degree of the bias(T) polynomial (default min(2, segments - 1))."},
+        "compensate": {"type": "boolean", "description": "Also analyse the whole run with the bias(T) subtracted "
+                                                         "(default true)."},
     },
+    "dependentSchemas": {k: {"required": ["by_temperature"], "properties": {"by_temperature": {"const": True}}}
+                         for k in THERMAL_OPTIONS},
 }
 AnalysisOptions = Annotated[dict[str, Any], AfterValidator(_analysis_options), WithJsonSchema(OPTIONS_SCHEMA)]
 
@@ -449,7 +484,8 @@ class AnalysisSummary(_Out):
 
 
 class AnalysisOut(AnalysisSummary):
-    result: dict[str, Any] | None = Field(description="The imunoise.analysis/1 JSON once done.")
+    result: dict[str, Any] | None = Field(description="The imunoise.analysis/1 JSON once done (imunoise.thermal/1 for "
+                                                      "an analysis with the option by_temperature).")
 
 
 # -- schedules ---------------------------------------------------------------------------------

@@ -167,7 +167,12 @@ def html(result: dict, plotly: str = "inline") -> str:
     """The report of an ``imunoise.analysis/1`` document as one HTML string.
 
     ``plotly``: how the report gets plotly.js (:func:`plotly_script`); the default embeds it, so
-    the file works offline and alone."""
+    the file works offline and alone. An ``imunoise.thermal/1`` document (an analysis by
+    temperature) gets its own report, :func:`imunoise.analysis.report.thermal.html`."""
+    if result.get("schema") == "imunoise.thermal/1":
+        from imunoise.analysis.report import thermal
+
+        return thermal.html(result, plotly)
     src = result.get("source", "")
     head = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
             f"<meta name='viewport' content='width=device-width, initial-scale=1'>"

@@ -21,7 +21,12 @@ from imunoise.analysis.simulate.model import (  # noqa: F401
     preset,
 )
 from imunoise.analysis.simulate.noise import FlickerFilter, avar_model, noise, quantize  # noqa: F401
-from imunoise.analysis.simulate.recording import static_recording, up_vector, warmup_temperature  # noqa: F401
+from imunoise.analysis.simulate.recording import (  # noqa: F401
+    static_recording,
+    truth_at_temperatures,
+    up_vector,
+    warmup_temperature,
+)
 
 __all__ = [
     "noise",
@@ -35,6 +40,7 @@ __all__ = [
     "preset",
     "misalignment",
     "static_recording",
+    "truth_at_temperatures",
     "warmup_temperature",
     "up_vector",
     "G0",

@@ -127,6 +127,28 @@ def _axes(v, name) -> tuple[NoiseTerms, NoiseTerms, NoiseTerms]:
     return v
 
 
+def _slopes(v) -> tuple[dict, dict, dict]:
+    """noise_per_degC as three dicts term -> finite float (one dict: the same on every axis)."""
+    if isinstance(v, dict):
+        v = (v, v, v)
+    v = tuple(v)
+    if len(v) != 3:
+        raise ValueError("noise_per_degC needs one dict of term -> slope or three (x, y, z)")
+    out = []
+    for ax in v:
+        d = {}
+        for k, x in dict(ax).items():
+            if k not in "QNBKR" or len(k) != 1:
+                raise ValueError(f"noise_per_degC: unknown term {k!r} (Q, N, B, K, R)")
+            x = float(x)
+            if not np.isfinite(x):
+                raise ValueError(f"noise_per_degC: the slope of {k} must be finite, got {x!r}")
+            if x:
+                d[k] = x
+        out.append(d)
+    return tuple(out)
+
+
 @dataclass
 class SensorModel:
     """Deterministic and stochastic errors of one triad (gyro or accel), seed Eq. 11 / 12.
@@ -136,6 +158,11 @@ class SensorModel:
     ``G`` (3, 3) g-sensitivity (gyro only; rad/s per m/s^2); ``T`` (3,) bias temperature
     coefficient per degC; ``K`` sensitivity (scalar or (3,)); ``lsb`` output step and ``range``
     full scale (None: none).
+
+    ``noise_per_degC``: the noise terms' temperature coefficients, one dict per axis (or one for
+    all) of term -> slope (SI unit of the term per degC, may be negative), e.g. ``{"N": 4e-7}``:
+    the term at temperature T is ``noise + slope (T - T_ref)``, clipped at 0 (:meth:`noise_at`).
+    Empty (the default): the noise is stationary whatever the temperature.
     """
 
     noise: tuple = (NoiseTerms(), NoiseTerms(), NoiseTerms())
@@ -147,9 +174,11 @@ class SensorModel:
     K: np.ndarray = field(default_factory=lambda: np.ones(3))
     lsb: float | None = None
     range: float | None = None
+    noise_per_degC: tuple = ({}, {}, {})
 
     def __post_init__(self):
         self.noise = _axes(self.noise, "noise")
+        self.noise_per_degC = _slopes(self.noise_per_degC)
         self.b = _vec3(self.b, "b")
         S = np.asarray(self.S, dtype=np.float64)
         if S.shape == (3, 3):
@@ -196,16 +225,38 @@ class SensorModel:
             y *= self.lsb
         return y
 
+    @property
+    def thermal_noise(self) -> bool:
+        """True when some noise term depends on the temperature."""
+        return any(v for ax in self.noise_per_degC for v in ax.values())
+
+    def noise_at(self, axis: int, dT):
+        """The noise terms of ``axis`` (0, 1, 2) at ``dT = temp - T_ref`` (degC; a float or one
+        value per sample): a dict term -> value (a float, or an array for an array ``dT``), each
+        ``noise + noise_per_degC * dT`` clipped at 0 (a density cannot be negative)."""
+        base, slope = self.noise[axis].as_dict(), self.noise_per_degC[axis]
+        out = {}
+        for k, v in base.items():
+            s = float(slope.get(k, 0.0))
+            out[k] = v if not s else np.maximum(v + s * np.asarray(dT, dtype=np.float64), 0.0)
+            if np.ndim(out[k]) == 0:
+                out[k] = float(out[k])
+        return out
+
     def to_dict(self) -> dict:
-        return {
+        d = {
             "noise": [t.as_dict() for t in self.noise],
             "b": self.b.tolist(), "S": self.S.tolist(), "M": self.M.tolist(), "G": self.G.tolist(),
             "T": self.T.tolist(), "K": self.K.tolist(), "lsb": self.lsb, "range": self.range,
         }
+        if self.thermal_noise:
+            d["noise_per_degC"] = [dict(ax) for ax in self.noise_per_degC]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "SensorModel":
-        kw = {k: d[k] for k in ("noise", "b", "S", "M", "G", "T", "K", "lsb", "range") if k in d and d[k] is not None}
+        kw = {k: d[k] for k in ("noise", "b", "S", "M", "G", "T", "K", "lsb", "range", "noise_per_degC")
+              if k in d and d[k] is not None}
         if "noise" in kw and isinstance(kw["noise"], list):
             kw["noise"] = [NoiseTerms.from_dict(x) for x in kw["noise"]]
         return cls(**kw)
@@ -263,7 +314,8 @@ class ImuModel:
         """Measured (n, 6) ``gx..az`` for true rate ``w`` and specific force ``f``.
 
         ``w`` and ``f`` are (n, 3), or (3,) / (1, 3) for a constant input (then ``n`` gives the
-        length). ``temp`` (n,) degC or None (dT = 0). Each channel's noise uses its own child stream
+        length). ``temp`` (n,) degC or None (dT = 0); it drives the bias ``T dT`` and, where a
+        sensor has ``noise_per_degC``, the noise terms sample by sample. Each channel's noise uses its own child stream
         of ``rng``, so changing one axis' terms leaves the other channels' noise unchanged.
         Memory: the (n, 6) output plus one channel of noise at a time.
         """
@@ -286,13 +338,16 @@ class ImuModel:
         out[:, 3:] = self.accel.deterministic(f, None, dT)
         if noise:
             g = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-            terms = list(self.gyro.noise) + list(self.accel.noise)
+            # a term that follows the temperature is given per sample (noise_at); with no
+            # temperature the terms are those at T_ref
+            zero = 0.0 if dT is None else dT
+            terms = [sm.noise_at(j, zero) if sm.thermal_noise else sm.noise[j].as_dict()
+                     for sm in (self.gyro, self.accel) for j in range(3)]
             seeds = g.integers(0, 2**63, size=6)
-            filt = FlickerFilter.build(n) if any(t.B > 0 for t in terms) and n > 0 else None
+            filt = FlickerFilter.build(n) if any(np.any(t["B"] > 0) for t in terms) and n > 0 else None
             for j, t in enumerate(terms):
-                if any(t.as_dict().values()):
-                    out[:, j] += gen(n, rate_hz, **t.as_dict(), rng=np.random.default_rng(seeds[j]),
-                                     flicker_filter=filt)
+                if any(np.any(v) for v in t.values()):
+                    out[:, j] += gen(n, rate_hz, **t, rng=np.random.default_rng(seeds[j]), flicker_filter=filt)
         self.gyro.output(out[:, :3])
         self.accel.output(out[:, 3:])
         return out

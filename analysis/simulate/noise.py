@@ -71,11 +71,23 @@ def _check(n: int, rate_hz: float) -> tuple[int, float]:
     return n, rate_hz
 
 
-def _coef(name: str, v) -> float:
+def _coef(name: str, v, n: int | None = None):
+    """A term's coefficient: a float, or (temperature-dependent terms) one value per sample."""
+    if np.ndim(v):
+        a = np.asarray(v, dtype=np.float64)
+        if n is not None and a.shape != (n,):
+            raise ValueError(f"noise term {name} given per sample has {a.shape} values for {n} samples")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"noise term {name} must be finite")
+        return a
     v = float(v)
     if not np.isfinite(v):
         raise ValueError(f"noise term {name} must be finite, got {v!r}")
     return v
+
+
+def _on(v) -> bool:
+    return bool(np.any(v != 0))
 
 
 def avar_model(tau, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0) -> np.ndarray:
@@ -108,10 +120,11 @@ def avar_model(tau, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0) -> np.ndarray:
 def white(n: int, rate_hz: float, N: float, rng=None) -> np.ndarray:
     """White rate noise of density ``N`` (units/sqrt(Hz)): per-sample std ``N sqrt(rate_hz)``.
 
-    Allan variance ``N^2 / tau`` exactly at every ``tau = m / rate_hz`` (IEEE 952 C.2).
+    Allan variance ``N^2 / tau`` exactly at every ``tau = m / rate_hz`` (IEEE 952 C.2). ``N`` may
+    be one value per sample (a density that follows the temperature): each sample then has its own.
     """
     n, rate_hz = _check(n, rate_hz)
-    return _coef("N", N) * np.sqrt(rate_hz) * _rng(rng).standard_normal(n)
+    return _coef("N", N, n) * np.sqrt(rate_hz) * _rng(rng).standard_normal(n)
 
 
 def quantization(n: int, rate_hz: float, Q: float, rng=None) -> np.ndarray:
@@ -124,9 +137,14 @@ def quantization(n: int, rate_hz: float, Q: float, rng=None) -> np.ndarray:
     A uniform angle quantizer of step ``q`` has ``Q = q / sqrt(12)``.
 
     This is not a rounding of rate samples; for that see :func:`imunoise.analysis.simulate.quantize`.
+    ``Q`` per sample (n values) scales the phase sample that ends each rate sample (the first
+    phase sample takes the first value).
     """
     n, rate_hz = _check(n, rate_hz)
-    x = _coef("Q", Q) * _rng(rng).standard_normal(n + 1)
+    Q = _coef("Q", Q, n)
+    if np.ndim(Q):
+        Q = np.r_[Q[:1], Q]
+    x = Q * _rng(rng).standard_normal(n + 1)
     y = np.diff(x)
     y *= rate_hz
     return y
@@ -144,22 +162,30 @@ def rate_random_walk(n: int, rate_hz: float, K: float, rng=None) -> np.ndarray:
     variance is ``K^2 tau / 3`` for every m (a plain cumulative sum of white noise would add
     ``K^2 tau0^2 / (6 tau)``: 50 % too much at m = 1). The first sample is drawn
     ``N(0, K^2 tau0 / 3)`` (W near 0 at the start). Costs n + 1 normals.
+
+    ``K`` per sample (n values): each increment ``d_k`` is scaled by its own ``K_k`` before the sum,
+    so the walk's local Allan variance follows ``K_k^2 tau / 3`` without a jump in level where K
+    changes (scaling the walk itself would add one).
     """
     n, rate_hz = _check(n, rate_hz)
-    K = _coef("K", K)
+    K = _coef("K", K, n)
     if n == 0:
         return np.zeros(0)
-    s = K * np.sqrt(1.0 / rate_hz)
     e = _rng(rng).standard_normal(n + 1)
     a, b = (1.0 + 1.0 / np.sqrt(3.0)) / 2.0, (1.0 - 1.0 / np.sqrt(3.0)) / 2.0
     y = np.empty(n)
     y[0] = e[n] * np.sqrt(1.0 / 3.0)
+    per_sample = np.ndim(K) > 0
+    if per_sample:
+        y[0] *= K[0]
     if n > 1:
         d = e[1:n] * a
         d += e[: n - 1] * b
+        if per_sample:
+            d *= K[1:]
         np.cumsum(d, out=y[1:])
         y[1:] += y[0]
-    y *= s
+    y *= np.sqrt(1.0 / rate_hz) * (1.0 if per_sample else K)
     return y
 
 
@@ -168,9 +194,18 @@ def rate_ramp(n: int, rate_hz: float, R: float, t0: float = 0.0) -> np.ndarray:
 
     ``y_k = R (t0 + (k + 1/2) tau0)``, the mean of ``R t`` over each sample period; its Allan
     variance is ``R^2 tau^2 / 2`` exactly (IEEE 952 C.6: adjacent averages differ by ``R tau``).
+    ``R`` per sample (n values): the rate is the integral of the slope, ``y_k = R_0 t0 + tau0
+    (sum_{i<k} R_i + R_k / 2)``.
     """
     n, rate_hz = _check(n, rate_hz)
-    R = _coef("R", R)
+    R = _coef("R", R, n)
+    if np.ndim(R):
+        if n == 0:
+            return np.zeros(0)
+        y = np.cumsum(R) - 0.5 * R
+        y /= rate_hz
+        y += R[0] * t0
+        return y
     return R * (t0 + (np.arange(n, dtype=np.float64) + 0.5) / rate_hz)
 
 
@@ -264,6 +299,9 @@ def flicker(n: int, rate_hz: float, B: float, rng=None, *, filt: FlickerFilter |
        independent complex bins), the filter applied by one multiplication, and samples
        ``n-1 .. 2n-2`` of the inverse FFT kept: each has the filter's full n-tap history.
 
+    ``B`` per sample (n values) scales the unit-B process sample by sample: locally, where B varies
+    slowly against tau, the floor is ``0.664 B_k``.
+
     Limits: the band is 1/f from Nyquist down to about ``1/T``; below, the spectrum levels off
     (the taper), so the process is stationary with a random offset, and its Allan variance beyond
     ``tau = T/2`` (which no estimate of a length-T record reaches) is not 1/f.
@@ -281,7 +319,7 @@ def flicker(n: int, rate_hz: float, B: float, rng=None, *, filt: FlickerFilter |
         A precomputed filter for this ``n`` (shared between channels).
     """
     n, rate_hz = _check(n, rate_hz)
-    B = _coef("B", B)
+    B = _coef("B", B, n)
     if n == 0:
         return np.zeros(0)
     if filt is None or filt.n != n:
@@ -318,8 +356,10 @@ def noise(n: int, rate_hz: float, *, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0, rng=None
         Number of samples.
     rate_hz : float
         Sample rate, Hz.
-    Q : float
-        Quantization noise, rad (gyro) or m/s (accel): white noise of the integrated signal.
+    Q : float or ndarray (n,)
+        Quantization noise, rad (gyro) or m/s (accel): white noise of the integrated signal. Every
+        term may be given per sample (a term that follows the temperature, see
+        :meth:`imunoise.analysis.simulate.SensorModel.noise_at`); a scalar is the stationary case.
     N : float
         White rate noise density (ARW / VRW), rad/s/sqrt(Hz) or m/s^2/sqrt(Hz).
     B : float
@@ -339,18 +379,18 @@ def noise(n: int, rate_hz: float, *, Q=0.0, N=0.0, B=0.0, K=0.0, R=0.0, rng=None
         float64 rate samples, zero mean apart from the ramp and the random walks.
     """
     n, rate_hz = _check(n, rate_hz)
-    Q, N, B, K, R = (_coef(a, v) for a, v in zip("QNBKR", (Q, N, B, K, R)))
+    Q, N, B, K, R = (_coef(a, v, n) for a, v in zip("QNBKR", (Q, N, B, K, R)))
     g = _rng(rng)
     y = np.zeros(n)
-    if N:
+    if _on(N):
         y += white(n, rate_hz, N, g)
-    if Q:
+    if _on(Q):
         y += quantization(n, rate_hz, Q, g)
-    if B:
+    if _on(B):
         y += flicker(n, rate_hz, B, g, filt=flicker_filter)
-    if K:
+    if _on(K):
         y += rate_random_walk(n, rate_hz, K, g)
-    if R:
+    if _on(R):
         y += rate_ramp(n, rate_hz, R)
     return y
 

@@ -15,7 +15,7 @@ import numpy as np
 from imunoise.analysis.simulate.model import G0, ImuModel, preset
 from imunoise.analysis.types import CHANNELS, SI_UNIT, Recording, sensor_of
 
-__all__ = ["static_recording", "warmup_temperature", "OMEGA_E", "up_vector"]
+__all__ = ["static_recording", "warmup_temperature", "OMEGA_E", "up_vector", "truth_at_temperatures"]
 
 #: Earth's rotation rate, rad/s (WGS 84)
 OMEGA_E = 7.2921150e-5
@@ -173,6 +173,11 @@ def _truth(model: ImuModel, n, rate_hz, w, f, up, gravity_axis, temp_desc, earth
             "expected_mean_at_T_ref": expected[ch],
             "adev_floor": float(0.664 * ch_terms["B"]) if ch_terms["B"] else None,
         }
+        slope = sm.noise_per_degC["xyz".index(ch[1])]
+        if slope:
+            # the terms above are those at T_ref; at temperature T each is terms + slope (T - T_ref), >= 0
+            entry["terms_per_degC"] = {k: float(slope.get(k, 0.0)) for k in "QNBKR"}
+            entry["terms_at"] = "T_ref"
         if sm.lsb is not None:
             entry["lsb"] = float(sm.lsb)
             # rounding to the LSB adds white noise of variance lsb^2/12 per sample (when the noise spans several LSB)
@@ -191,7 +196,29 @@ def _truth(model: ImuModel, n, rate_hz, w, f, up, gravity_axis, temp_desc, earth
         "specific_force": [float(x) for x in f],
         "earth_rate": earth,
         "temperature": temp_desc,
+        "T_ref": float(model.T_ref),
         "model_equation": "IEEE Std 952: sigma^2(tau) = 3 Q^2/tau^2 + N^2/tau + (2 ln 2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2",
         "channels": channels,
         "model": model.to_dict(),
     }
+
+
+def truth_at_temperatures(model: ImuModel, truth: dict, temps, rate_hz: float) -> list[dict]:
+    """The truth of a static recording at each temperature of ``temps`` (degC): per channel the
+    expected output at rest (``mean``: the deterministic terms with the seed's ``T dT``, in the
+    output unit) and the noise terms at that temperature (``terms``, SI: with ``noise_per_degC``
+    they differ from ``truth["channels"][ch]["terms"]``, which are at ``T_ref``)."""
+    temps = np.asarray(temps, dtype=np.float64)
+    w = np.asarray(truth["angular_rate"], dtype=np.float64)
+    f = np.asarray(truth["specific_force"], dtype=np.float64)
+    expected = model.measure(w, f, rate_hz, temp=temps, noise=False, n=len(temps))
+    out = []
+    for k, T in enumerate(temps):
+        dT = float(T) - model.T_ref
+        row = {"temp_c": float(T), "mean": {}, "terms": {}}
+        for j, c in enumerate(CHANNELS):
+            sm = model.gyro if j < 3 else model.accel
+            row["mean"][c] = float(expected[k, j])
+            row["terms"][c] = {t: float(v) for t, v in sm.noise_at(j % 3, dT).items()}
+        out.append(row)
+    return out

@@ -68,32 +68,22 @@ def register(sub) -> None:
 
 
 def _thermal_options(args) -> dict | None:
-    """--by-temperature's options, checked (ValueError: one line)."""
+    """--by-temperature's options, checked (ValueError: one line naming the flag)."""
     if not args.by_temperature:
         return None
-    b = str(args.bins).strip()
-    opts = {"tolerance_c": args.tolerance, "min_duration_s": args.min_plateau, "settle_s": args.settle,
-            "compensate": not args.no_compensate, "bias_degree": args.bias_degree}
-    if b in ("auto", "plateaus"):
-        opts["method"] = b
-    else:
-        try:
-            w = float(b)
-        except ValueError:
-            raise ValueError(f"--bins {b!r}: expected auto, plateaus or a bin width in degC") from None
-        if not (w > 0 and math.isfinite(w)):
-            raise ValueError(f"--bins {b!r}: the bin width must be a positive number of degC")
-        opts.update(method="bins", bin_width_c=w)
-    for flag, v in (("--tolerance", args.tolerance), ("--min-plateau", args.min_plateau)):
-        if not v > 0:
-            raise ValueError(f"{flag} must be positive, not {v:g}")
-    if not args.settle >= 0:
-        raise ValueError(f"--settle must be >= 0 s, not {args.settle:g}")
-    if args.bias_degree is not None and not 0 <= args.bias_degree <= 5:
-        raise ValueError(f"--bias-degree must be 0 to 5, not {args.bias_degree}")
-    if args.html:
-        raise ValueError("--html is not written for --by-temperature yet; use --json")
-    return opts
+    from imunoise.analysis.thermal import options_from
+
+    try:
+        return options_from(args.bins, args.tolerance, args.min_plateau, args.settle, args.bias_degree,
+                            not args.no_compensate)
+    except ValueError as e:
+        msg = str(e)
+        for name, flag in (("bins", "--bins"), ("tolerance", "--tolerance"), ("min_plateau", "--min-plateau"),
+                           ("settle", "--settle"), ("bias_degree", "--bias-degree")):
+            if msg.startswith(name + " "):
+                msg = flag + msg[len(name):]
+                break
+        raise ValueError(msg) from None
 
 
 def _thermal_table(doc: dict) -> str:

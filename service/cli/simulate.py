@@ -22,6 +22,8 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
+import math
+
 from imunoise.analysis._args import seed
 from imunoise.service.cli import finite_float
 
@@ -160,11 +162,7 @@ def _lazy_serial_class(base):
 
 
 def _model(args):
-    from dataclasses import replace
-
-    import numpy as np
-
-    from imunoise.analysis.simulate import ImuModel, NoiseTerms, SensorModel, preset
+    from imunoise.analysis.simulate import ImuModel, SensorModel, preset
 
     m = preset(args.preset)
     if args.noise_only:
@@ -177,25 +175,110 @@ def _model(args):
         if over:
             m = m.with_noise(sensor, **over)
             changed = True
-    for item in args.set:
-        try:
-            key, val = item.split("=", 1)
-            ch, term = key.strip().split(".", 1)
-            ch, term, val = ch.strip().lower(), term.strip().upper(), float(val)
-        except ValueError:
-            raise ValueError(f"--set: expected CH.T=X like gz.B=1e-5, got {item!r}") from None
-        if ch not in ("gx", "gy", "gz", "ax", "ay", "az") or term not in TERMS:
-            raise ValueError(f"--set: channel must be gx..az and term one of Q N B K R, got {item!r}")
-        sensor = "gyro" if ch[0] == "g" else "accel"
-        sm = getattr(m, sensor)
-        axes = list(sm.noise)
-        j = "xyz".index(ch[1])
-        axes[j] = NoiseTerms(**{**axes[j].as_dict(), term: val})
-        m = replace(m, **{sensor: replace(sm, noise=tuple(axes))})
+    sets = [_parse_set(item) for item in args.set]
+    for chans, term, at_c, slope, val in sets:  # the values first (at T_ref, or at a temperature below)
+        if slope or at_c is not None:
+            continue
+        for ch in chans:
+            m = _with_term(m, ch, term, val)
+            changed = True
+    slopes = {}
+    for chans, term, at_c, slope, val in sets:
+        if slope:
+            for ch in chans:
+                slopes[(ch, term)] = val
+    if slopes:
+        m = _with_slopes(m, slopes)
         changed = True
+    for chans, term, at_c, slope, val in sets:  # "the term is X at C degC": the value at T_ref follows from the slope
+        if at_c is None:
+            continue
+        for ch in chans:
+            base = val - slopes.get((ch, term), 0.0) * (at_c - m.T_ref)
+            if base < 0:
+                raise ValueError(f"--set {ch}.{term}@{at_c:g}={val:g} with a slope of {slopes[(ch, term)]:g} per degC "
+                                 f"makes {term} negative ({base:g}) at the model's reference {m.T_ref:g} degC")
+            m = _with_term(m, ch, term, base)
+            changed = True
     if changed:
         m.name += " (modified)"
     return m
+
+
+_CHANNELS = ("gx", "gy", "gz", "ax", "ay", "az")
+_SENSORS = {"gyro": ("gx", "gy", "gz"), "accel": ("ax", "ay", "az")}
+
+
+def _parse_set(item: str):
+    """``CH.T=X`` (the term at the model's T_ref), ``CH.T@C=X`` (the term at C degC),
+    ``CH.T/degC=X`` (its temperature slope, SI unit per degC); CH a channel gx..az, or gyro / accel
+    for all three axes. Returns (channels, term, at_c or None, is_slope, value)."""
+    bad = ValueError(f"--set: expected CH.T=X, CH.T@C=X or CH.T/degC=X (CH gx..az, gyro or accel; T one of "
+                     f"Q N B K R), like gz.B=1e-5 or gx.N/degC=4e-7, got {item!r}")
+    try:
+        key, val = item.split("=", 1)
+        ch, term = key.strip().split(".", 1)
+        val = float(val)
+    except ValueError:
+        raise bad from None
+    ch, term = ch.strip().lower(), term.strip()
+    at_c, slope = None, False
+    if term.lower().endswith("/degc"):
+        term, slope = term[:-5], True
+    elif "@" in term:
+        term, at = term.split("@", 1)
+        try:
+            at_c = float(at.lower().removesuffix("degc").removesuffix("c"))
+        except ValueError:
+            raise bad from None
+    term = term.strip().upper()
+    chans = _SENSORS.get(ch) or ((ch,) if ch in _CHANNELS else None)
+    if chans is None or term not in TERMS or len(term) != 1 or not math.isfinite(val) or (at_c is not None and not math.isfinite(at_c)):
+        raise bad
+    if not slope and val < 0:
+        raise ValueError(f"--set {item}: a noise term cannot be negative")
+    return chans, term, at_c, slope, val
+
+
+def _with_term(m, ch, term, val):
+    from dataclasses import replace
+
+    from imunoise.analysis.simulate import NoiseTerms
+
+    sensor = "gyro" if ch[0] == "g" else "accel"
+    sm = getattr(m, sensor)
+    axes = list(sm.noise)
+    j = "xyz".index(ch[1])
+    axes[j] = NoiseTerms(**{**axes[j].as_dict(), term: val})
+    return replace(m, **{sensor: replace(sm, noise=tuple(axes))})
+
+
+def _with_slopes(m, slopes: dict):
+    from dataclasses import replace
+
+    for sensor in ("gyro", "accel"):
+        sm = getattr(m, sensor)
+        axes = [dict(a) for a in sm.noise_per_degC]
+        for (ch, term), v in slopes.items():
+            if (ch[0] == "g") == (sensor == "gyro"):
+                axes["xyz".index(ch[1])][term] = v
+        m = replace(m, **{sensor: replace(sm, noise_per_degC=tuple(axes))})
+    return m
+
+
+def _check_thermal_noise(m, temps) -> None:
+    """A slope that makes a term negative inside the profile's range is refused (the model would
+    clip it at 0, which is not what was asked for)."""
+    lo, hi = float(min(temps)), float(max(temps))
+    for sensor, chans in _SENSORS.items():
+        sm = getattr(m, sensor)
+        for j, ch in enumerate(chans):
+            for T in (lo, hi):
+                for term, v in sm.noise_at(j, T - m.T_ref).items():
+                    if sm.noise_per_degC[j].get(term) and v <= 0 and sm.noise[j].as_dict()[term] > 0:
+                        raise ValueError(f"{ch}.{term} reaches 0 at {T:g} degC with its slope of "
+                                         f"{sm.noise_per_degC[j][term]:g} per degC (from {sm.noise[j].as_dict()[term]:g} "
+                                         f"at {m.T_ref:g} degC): choose a smaller slope or a narrower profile")
 
 
 def _profile(args):
@@ -339,6 +422,17 @@ def run(args) -> int:
             return np.interp(t, knots_t, knots_T)
 
         temperature = chamber_profile
+    if model.gyro.thermal_noise or model.accel.thermal_noise:
+        if temperature is None:
+            raise ValueError("--set CH.T/degC makes a noise term follow the temperature: give one (--temperature-steps, "
+                             "--temperature-ramp, --warmup or --temperature)")
+        if profile is not None:
+            span = profile[1]
+        elif isinstance(temperature, dict):
+            span = [temperature["start"], temperature["end"]]
+        else:
+            span = [float(temperature)]
+        _check_thermal_noise(model, span)
     n = int(round(duration * args.rate))
     t0 = time.perf_counter()
     print(f"imunoise: simulating {n} samples ({duration:g} s at {args.rate:g} Hz, preset {model.name}, seed {seed})",
@@ -356,16 +450,23 @@ def run(args) -> int:
     truth["format"] = fmt or aio.detect(written) if written.exists() else fmt
     truth["preset"] = args.preset
     if profile is not None:
-        # the expected output at rest at each temperature of the profile (the model's T dT; its noise
-        # terms do not depend on temperature)
+        from imunoise.analysis.simulate import truth_at_temperatures
+
+        # the truth at each temperature of the profile: the mean at rest (the model's T dT) and the
+        # noise terms (with --set CH.T/degC they follow the temperature)
         temps = profile[2].get("steps_c") or profile[1]
-        w = np.asarray(truth["angular_rate"], dtype=float)
-        f = np.asarray(truth["specific_force"], dtype=float)
-        expected = model.measure(w, f, args.rate, temp=np.asarray(temps, dtype=float), noise=False, n=len(temps))
-        truth["thermal"] = {"profile": profile[2],
-                            "expected_mean": [{"temp_c": float(T), **{c: float(expected[k, j]) for j, c in enumerate(CHANNELS)}}
-                                              for k, T in enumerate(temps)],
-                            "note": "the noise terms do not depend on temperature in this simulator"}
+        per_t = truth_at_temperatures(model, truth, temps, args.rate)
+        thermal_noise = model.gyro.thermal_noise or model.accel.thermal_noise
+        truth["thermal"] = {
+            "profile": profile[2],
+            "expected_mean": [{"temp_c": r["temp_c"], **r["mean"]} for r in per_t],
+            "per_temperature": per_t,
+            "noise_per_degC": {c: truth["channels"][c].get("terms_per_degC") for c in CHANNELS
+                               if truth["channels"][c].get("terms_per_degC")},
+            "note": ("the noise terms follow the temperature: term(T) = term(T_ref) + slope (T - T_ref), per channel in "
+                     "noise_per_degC; per_temperature gives them at each step" if thermal_noise else
+                     "the noise terms do not depend on temperature (no --set CH.T/degC given)"),
+        }
     with open(truth_path, "w") as fh:
         json.dump(truth, fh, indent=1)
         fh.write("\n")

@@ -183,7 +183,7 @@ def test_cli_by_temperature(tmp_path):
                          text=True, timeout=120)
     assert exp.returncode == 2 and "not one" in exp.stderr, exp.stderr
     for bad, msg in ((["--bins", "abc"], "--bins 'abc'"), (["--bins", "-2"], "positive"),
-                     (["--html", str(tmp_path / "x.html")], "--html is not written"), (["--tolerance", "0"], "--tolerance")):
+                     (["--bias-degree", "7"], "--bias-degree"), (["--tolerance", "0"], "--tolerance")):
         p = subprocess.run([str(BIN), "analyze", str(path), "--by-temperature", *bad], capture_output=True, text=True,
                            timeout=120)
         assert p.returncode == 2 and msg in p.stderr and p.stderr.count("\n") == 1, p.stderr

@@ -245,3 +245,25 @@ def test_a_server_with_auth_all_declares_the_token_on_reads(tmp_path):
                 r = c.get(path)
                 validator, _ = declared(spec, path, method, 401)
                 assert r.status_code == 401 and validator.is_valid(r.json()), (path, r.status_code, r.text)
+
+
+@pytest.mark.parametrize("options", [
+    {"by_temperature": True}, {"by_temperature": False}, {"by_temperature": "yes"}, {"bins": "auto"},
+    {"by_temperature": True, "bins": "plateaus"}, {"by_temperature": True, "bins": 5}, {"by_temperature": True, "bins": 0},
+    {"by_temperature": True, "bins": "ramp"}, {"by_temperature": False, "tolerance_c": 0.5},
+    {"by_temperature": True, "tolerance_c": 0}, {"by_temperature": True, "settle_s": 0},
+    {"by_temperature": True, "settle_s": -1}, {"by_temperature": True, "min_plateau_s": 600},
+    {"by_temperature": True, "bias_degree": 2}, {"by_temperature": True, "bias_degree": 2.5},
+    {"by_temperature": True, "bias_degree": 6}, {"by_temperature": True, "bias_degree": True},
+    {"by_temperature": True, "compensate": False}, {"compensate": False}, {"by_temperature": True, "compensate": 0},
+])
+def test_the_options_schema_agrees_with_the_check_on_thermal_options(options):
+    """The segmentation options need by_temperature true, in the schema (dependentSchemas) as in the check."""
+    from imunoise.service.schemas import OPTIONS_SCHEMA, _analysis_options
+
+    try:
+        _analysis_options(options)
+        ok = True
+    except ValueError:
+        ok = False
+    assert jsonschema_rs.is_valid(OPTIONS_SCHEMA, options) == ok, (options, ok)

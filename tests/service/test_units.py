@@ -167,15 +167,19 @@ def test_analysis_options_are_those_of_the_pipeline():
 
     from imunoise.analysis import pipeline
     from imunoise.analysis.deviation.taus import KEYWORDS
-    from imunoise.service.schemas import ANALYSIS_OPTIONS, TAU_KEYWORDS, AnalysisCreate
+    from imunoise.analysis import thermal
+    from imunoise.service.schemas import ANALYSIS_OPTIONS, TAU_KEYWORDS, THERMAL_OPTIONS, AnalysisCreate
 
     params = re.findall(r"^    (\w+) : ", inspect.getdoc(pipeline.analyze).replace("\n", "\n    "), re.M)
-    assert set(params) - {"recording", "progress"} == set(ANALYSIS_OPTIONS) - {"read_options"}
+    by_t = {"by_temperature", *THERMAL_OPTIONS}
+    assert set(params) - {"recording", "progress"} == set(ANALYSIS_OPTIONS) - {"read_options"} - by_t
+    # the segmentation options are those of analysis.thermal.options_from, which analyze_path takes as by_temperature
+    assert set(THERMAL_OPTIONS) == set(inspect.signature(thermal.options_from).parameters)
     assert "read_options" in inspect.signature(pipeline.analyze_path).parameters
     assert set(TAU_KEYWORDS) == set(KEYWORDS)
     valid = {"channels": ["gx", "gy"], "trim_warmup": True, "full_scale": {"gx": 8.7}, "taus": "decade",
              "max_tau_fraction": 0.25, "fit_lines": False, "terms": ["N", "K"]}
-    assert set(valid) | {"read_options"} == set(ANALYSIS_OPTIONS)
+    assert set(valid) | {"read_options"} | by_t == set(ANALYSIS_OPTIONS)
     for k, v in valid.items():  # analyze checks the names before it looks at the recording
         with pytest.raises(Exception) as e:
             pipeline.analyze(None, **{k: v})

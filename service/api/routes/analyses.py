@@ -184,6 +184,9 @@ async def report(analysis_id: PathId, session: SessionDep,
     return HTMLResponse(await run_in_threadpool(rep.html, result, served_plotly()))
 
 
+THERMAL_SCHEMA = "imunoise.thermal/1"
+
+
 @router.get("/{analysis_id}/comparison", response_model=Comparison, responses={**E404, **E409})
 def comparison(analysis_id: PathId, session: SessionDep,
                baseline: QueryId = None):
@@ -191,6 +194,9 @@ def comparison(analysis_id: PathId, session: SessionDep,
 
     ``baseline``: the analysis to compare with; default the device's baseline."""
     a, result = _done(session, analysis_id)
+    if result.get("schema") == THERMAL_SCHEMA:
+        raise HTTPException(409, f"analysis {a.id} is an analysis by temperature (imunoise.thermal/1): a comparison "
+                                 "takes whole-run analyses; compare per temperature on its report or dashboard page")
     run = session.get(Run, a.run_id)
     device_id = run.device_id if run else None
     thresholds = {}
@@ -208,7 +214,11 @@ def comparison(analysis_id: PathId, session: SessionDep,
         raise HTTPException(404, f"analysis {baseline} does not exist")
     if base.state != "done" or not base.result:
         raise HTTPException(409, f"baseline analysis {base.id} is {base.state}")
-    cmp = compare(result, json.loads(base.result), thresholds)
+    base_result = json.loads(base.result)
+    if base_result.get("schema") == THERMAL_SCHEMA:
+        raise HTTPException(409, f"baseline analysis {base.id} is an analysis by temperature (imunoise.thermal/1): a "
+                                 "comparison takes whole-run analyses")
+    cmp = compare(result, base_result, thresholds)
     return Comparison(analysis_id=a.id, baseline_analysis_id=base.id, device_id=device_id, **cmp)
 
 

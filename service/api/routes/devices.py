@@ -216,6 +216,9 @@ def set_baseline(device_id: PathId, body: BaselineSet, session: SessionDep):
         raise HTTPException(422, f"analysis {body.analysis_id} does not exist")
     if a.state != "done":
         raise HTTPException(409, f"analysis {a.id} is {a.state}; only a finished analysis can be a baseline")
+    if (a.options or {}).get("by_temperature"):
+        raise HTTPException(422, f"analysis {a.id} is an analysis by temperature (imunoise.thermal/1); a baseline is "
+                                 "a whole-run analysis, which later analyses are compared with term by term")
     run = session.get(Run, a.run_id)
     if run is not None and run.device_id not in (None, device_id):
         raise HTTPException(422, f"analysis {a.id} is of a run of device {run.device_id}, not device {device_id}")
