@@ -1057,3 +1057,65 @@ def test_slope_readings_that_disagree_or_are_not_offered_are_marked(page, lab):
         assert page.locator(f"#terms tr[data-channel={c}][data-term=N] td[data-agrees=true]").count() == 1
     page.locator("#terms").scroll_into_view_if_needed()
     shots(page, "analysis-slope-caveats")
+
+
+def test_a_chamber_run_uploaded_by_temperature_shows_profile_segments_and_trends(page, lab, tmp_path):
+    """Issue #19 on the dashboard: the upload's "by temperature" option; the analysis page draws the
+    temperature profile with each segment shaded, the ADEV of every segment coloured from blue
+    (coldest) to red (hottest), and the bias and N, B, K against temperature with the stored 95 %
+    intervals as error bars; the channel switch redraws; the tables carry the same numbers."""
+    import subprocess
+
+    from tests.web.conftest import BIN
+
+    path = tmp_path / "chamber.csv"
+    p = subprocess.run([str(BIN), "simulate", str(path), "--temperature-steps", "-10,20,50", "--step-duration", "1800",
+                        "--ramp", "300", "--rate", "20", "--seed", "5", "--preset", "adis16448",
+                        "--set", "gyro.N/degC=2e-6"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    open_page(page, lab, "#/upload")
+    page.set_input_files("#upload-file", str(path))
+    page.check("input[name=by_temperature]")
+    page.select_option("select[name=bins]", "plateaus")
+    page.click("#upload-form button[type=submit]")
+    page.wait_for_function("location.hash.startsWith('#/analyses/')", timeout=120_000)
+    page.wait_for_selector("main[data-page=analysis][data-ready=true][data-thermal]", timeout=60_000)
+    aid = int(page.evaluate("location.hash").split("/")[-1])
+    doc = analysis_json(lab, aid)
+    assert doc["schema"] == "imunoise.thermal/1" and len(doc["segments"]) == 3
+    assert "3 by plateaus" in page.inner_text("#thermal-segmentation")
+
+    prof = page.evaluate(TRACES, "thermal-profile")
+    assert [t["meta"]["kind"] for t in prof] == ["profile"]
+    assert prof[0]["y"] == pytest.approx(doc["profile"]["temp_c"])
+    shapes = page.evaluate("() => document.getElementById('thermal-profile').layout.shapes.flatMap(s => [s.x0, s.x1])")
+    assert shapes == pytest.approx([x / 3600 for s in doc["segments"] for x in (s["t_start_s"], s["t_end_s"])])
+
+    adev = [t for t in page.evaluate(TRACES, "thermal-adev") if t["meta"].get("kind") == "adev"]
+    segs = [t for t in adev if isinstance(t["meta"].get("segment"), int)]
+    assert [t["meta"]["segment"] for t in segs] == [0, 1, 2]
+    for t, s in zip(segs, doc["segments"]):
+        assert t["y"] == pytest.approx(s["channels"]["gx"]["adev"])
+    blue = [int(x) for x in re.findall(r"\d+", segs[0]["line"])]
+    red = [int(x) for x in re.findall(r"\d+", segs[-1]["line"])]
+    assert blue[2] > blue[0] and red[0] > red[2], (blue, red)  # coldest blue, hottest red
+
+    trends = page.evaluate("""() => document.getElementById('thermal-trends').data.map(t => ({meta: t.meta, x: Array.from(t.x),
+      y: Array.from(t.y), plus: t.error_y ? Array.from(t.error_y.array) : null}))""")
+    bias = next(t for t in trends if t["meta"]["kind"] == "bias")
+    means = [s["channels"]["gx"]["mean"] for s in doc["segments"]]
+    assert bias["y"] == pytest.approx([m["value"] for m in means])
+    assert bias["plus"] == pytest.approx([m["hi"] - m["value"] for m in means])
+    n = next(t for t in trends if t["meta"]["kind"] == "term" and t["meta"]["term"] == "N")
+    assert n["y"] == pytest.approx([s["channels"]["gx"]["terms"]["N"]["value"] for s in doc["segments"]])
+    assert any(t["meta"]["kind"] == "term-trend" and t["meta"]["term"] == "N" for t in trends)
+    assert "p (no dependence)" in page.inner_text("table.thermal-trends")
+    assert page.locator("table.thermal-segments tbody tr").count() == 3
+    shots(page, "analysis-thermal")
+
+    page.select_option("select[name=channel]", "az")
+    page.wait_for_selector("main[data-thermal^='az']")
+    adev = [t for t in page.evaluate(TRACES, "thermal-adev") if t["meta"].get("kind") == "adev"
+            and isinstance(t["meta"].get("segment"), int)]
+    assert adev[1]["y"] == pytest.approx(doc["segments"][1]["channels"]["az"]["adev"])
+    assert "az: per segment" in page.inner_text("#thermal-tables")

@@ -259,6 +259,10 @@ async function waitDone(a, body, ctx) {
 
 async function renderDone(a, root, title, body, ctx) {
   const r = a.result;
+  if (r && r.schema === 'imunoise.thermal/1') {
+    const { renderThermal } = await import('./thermal.js');
+    return renderThermal(a, root, title, body, ctx);
+  }
   const [run, formats] = await Promise.all([
     api(`/runs/${a.run_id}`).catch(() => null),
     api('/formats').then((x) => x.exports).catch(() => [{ name: 'json', description: 'the analysis' }])]);

@@ -244,10 +244,19 @@ export async function render(root, params, ctx) {
             loadLists();
           }),
         }, as.length ? 'Analyse again' : 'Analyse') : '',
+        canAnalyse ? h('button', {
+          type: 'button', class: 'secondary small', dataset: { key: `analyse-t-${r.id}` },
+          title: 'per temperature plateau of a chamber run, or per bin of a ramp (needs the temperature column)',
+          onclick: (e) => act(e.currentTarget, `analyse run ${r.id} by temperature`, async () => {
+            const { id } = await api('/analyses', { method: 'POST', json: { run_id: r.id, options: { by_temperature: true } } });
+            notify(`Analysis ${id} of run ${r.id} by temperature queued.`, 'ok', { timeout: 4000 });
+            loadLists();
+          }),
+        }, 'by temperature') : '',
       ];
     });
     keepFocus(runBody, () => replace(runBody, rows.length
-      ? table(['run', 'kind', 'device', 'file', 'state', 'samples', 'rate', 'length', 'analyses', ''], rows)
+      ? table(['run', 'kind', 'device', 'file', 'state', 'samples', 'rate', 'length', 'analyses', '', ''], rows)
       : h('p', { class: 'muted' }, 'No runs yet.')));
   }
 

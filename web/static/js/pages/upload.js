@@ -72,6 +72,10 @@ export async function render(root, params, ctx) {
   }
   const analyse = h('input', { type: 'checkbox', name: 'analyse', checked: true });
   const warm = h('input', { type: 'checkbox', name: 'trim_warmup' });
+  // a thermal-chamber recording: per temperature plateau (or bin of a ramp), imunoise.thermal/1
+  const byT = h('input', { type: 'checkbox', name: 'by_temperature' });
+  const bins = h('select', { name: 'bins' }, [['auto', 'plateaus or bins, whichever fits'], ['plateaus', 'plateaus of a step profile'],
+    ['5', 'bins of 5 °C (a ramp)'], ['2', 'bins of 2 °C (a ramp)']].map(([v, t]) => h('option', { value: v }, t)));
   const submit = h('button', { type: 'submit' }, 'Upload');
   const cancel = h('button', { type: 'button', class: 'secondary', hidden: true, onclick: () => upload.current && upload.current.abort() }, 'Cancel upload');
   const up = progressBar('upload progress');
@@ -92,7 +96,9 @@ export async function render(root, params, ctx) {
       h('div', { class: 'wide' }, h('label', { for: 'upload-file' }, 'Recorded file'), file, detected),
       field('format', fmt, 'detected from the name and content unless chosen'),
       field('device', dev, 'the IMU it was recorded from (for baselines)'),
-      h('div', {}, h('label', { class: 'inline' }, analyse, ' analyse it'), h('label', { class: 'inline' }, warm, ' trim a warm-up transient'))),
+      h('div', {}, h('label', { class: 'inline' }, analyse, ' analyse it'), h('label', { class: 'inline' }, warm, ' trim a warm-up transient')),
+      h('div', {}, h('label', { class: 'inline' }, byT, ' by temperature (thermal chamber; needs a temp column)'),
+        field('segments', bins, 'auto: plateaus when two or more cover 40 % of the run, else bins'))),
     h('fieldset', { id: 'upload-reader-options' }, h('legend', {}, 'Reader options, for a file without units or columns of its own'),
       h('div', { class: 'form-grid' },
         UNIT_OPTIONS.map(([k, label]) => field(label, unitSel[k])),
@@ -140,7 +146,9 @@ export async function render(root, params, ctx) {
     }
     let aid;
     try {
-      ({ id: aid } = await api('/analyses', { method: 'POST', json: { run_id: run.id, options: warm.checked ? { trim_warmup: true } : {} } }));
+      const options = warm.checked ? { trim_warmup: true } : {};
+      if (byT.checked) Object.assign(options, { by_temperature: true, bins: /^\d/.test(bins.value) ? Number(bins.value) : bins.value });
+      ({ id: aid } = await api('/analyses', { method: 'POST', json: { run_id: run.id, options } }));
     } catch (e) { showError(e, `analysis of run ${run.id}`); submit.disabled = false; return; }
     an.el.hidden = false;
     an.set(0, `analysis ${aid} queued`);
