@@ -14,8 +14,10 @@ Three studies, each on recordings simulated with known per-temperature truth
    (the issue asks 90-98 %); each channel's fitted N slope within 20 % of the true one.
 2. **Ramp.** -20 to 70 degC over 8 h: the 5 degC bins cover the range, contiguous, without gaps.
 3. **Compensation.** The step profile on a sensor with N and B only (no random walk): its only
-   long-term change is the temperature-driven bias. Judged: the compensated whole-run B within
-   15 % of the true B; the uncompensated B beside it.
+   long-term change is the temperature-driven bias (the preset's T, or for a preset without one
+   a coefficient swinging the bias by 30 B over the profile). Judged: the compensated whole-run
+   B within 15 % of the true B; beside it the same noise without the temperature effect (the
+   scatter of B itself) and the uncompensated analysis.
 
 Prints one table per study; the numbers are quoted in docs/noise-model.md ("By temperature").
 """
@@ -117,31 +119,45 @@ def ramp_study(a):
     return out
 
 
+#: a preset without a temperature coefficient gets one that swings its bias by this many B over the profile
+SWING_IN_B = 30.0
+
+
 def compensation_study(a, name):
     duration, temp = profile(a.hold, a.ramp)
     m = preset(name)
+    span = max(STEPS) - min(STEPS)
     for sensor in ("gyro", "accel"):
         sm = getattr(m, sensor)
-        m = replace(m, **{sensor: replace(sm, noise=tuple(NoiseTerms(N=t.N, B=t.B) for t in sm.noise))})
-    comp, raw, floor, spurious = [], [], [], []
+        T = sm.T if np.any(sm.T) else np.array([SWING_IN_B * t.B / span for t in sm.noise])
+        m = replace(m, **{sensor: replace(sm, noise=tuple(NoiseTerms(N=t.N, B=t.B) for t in sm.noise), T=T)})
+    # the same noise (same seed: the channels' streams do not depend on the deterministic terms)
+    # without the temperature coefficients: the scatter of B itself
+    still = replace(m, gyro=replace(m.gyro, T=np.zeros(3)), accel=replace(m.accel, T=np.zeros(3)))
+    comp, raw, floor, spurious, control = [], [], [], [], []
     for seed in range(a.seeds):
         rec = static_recording(duration, a.rate, m, seed=1000 + seed, temperature=temp)
         truth = rec.meta["truth"]["channels"]
         doc = analyze_by_temperature(rec)
         whole = analyze(rec)
+        ctrl = analyze(static_recording(duration, a.rate, still, seed=1000 + seed, temperature=temp))
         for c in CHANNELS:
             b_true = truth[c]["terms"]["B"]
             bc = doc["compensated"]["channels"][c]["terms"]["B"]["value"]
             bu = whole["channels"][c]["terms"]["B"]["value"]
             comp.append(abs(bc / b_true - 1.0) if bc else np.inf)
+            b0 = ctrl["channels"][c]["terms"]["B"]["value"]
+            control.append(abs(b0 / b_true - 1.0) if b0 else np.inf)
             raw.append((bu / b_true) if bu else np.nan)
             wc = whole["channels"][c]
             tau, adev = np.asarray(wc["tau"]), np.asarray(wc["adev"], dtype=float)
             floor.append(float(np.nanmax(adev[tau >= 100.0])) / (0.664 * b_true))
             spurious.append(any((wc["terms"][t].get("value") or 0) > 0 for t in ("K", "R")))
         print(f"  {name} compensation seed {seed}: worst {100 * max(comp[-6:]):.1f} %", file=sys.stderr, flush=True)
-    comp = np.array(comp)
+    comp, control = np.array(comp), np.array(control)
     return {"preset": name, "cases": int(comp.size), "B_within_15pct": float(np.mean(comp <= 0.15)),
+            "control_B_within_15pct": float(np.mean(control <= 0.15)), "control_B_err_max": float(control.max()),
+            "swing_in_B": None if np.any(preset(name).gyro.T) else SWING_IN_B,
             "B_err_median": float(np.median(comp)), "B_err_max": float(comp.max()),
             "uncompensated_B_over_true_median": float(np.nanmedian(raw)),
             "uncompensated_B_over_true_min": float(np.nanmin(raw)),
@@ -156,14 +172,19 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--hold", type=float, default=7200.0, help="each step's hold, s (7200: the issue's 2 h plateaus)")
     ap.add_argument("--ramp", type=float, default=1200.0, help="ramps between steps, s (1200: 20 min)")
+    ap.add_argument("--only", default="steps,compensation,ramp", help="the studies to run (default all three)")
     ap.add_argument("--json", default=None, metavar="OUT")
     a = ap.parse_args(argv)
+    only = set(a.only.split(","))
     t0 = time.perf_counter()
-    res = {"steps": [], "ramp": None, "compensation": []}
+    res = {"steps": [], "ramp": [], "compensation": []}
     for name in a.presets.split(","):
-        res["steps"].append(steps_study(a, name))
-        res["compensation"].append(compensation_study(a, name))
-    res["ramp"] = ramp_study(a)
+        if "steps" in only:
+            res["steps"].append(steps_study(a, name))
+        if "compensation" in only:
+            res["compensation"].append(compensation_study(a, name))
+    if "ramp" in only:
+        res["ramp"] = ramp_study(a)
     print(f"\nSteps {STEPS} degC, {a.hold:g} s holds, {a.ramp:g} s ramps, {a.rate:g} Hz, {a.seeds} seeds "
           f"(N slopes {N_SLOPE['gyro']:g} and {N_SLOPE['accel']:g} per degC)")
     print("| preset | plateaus exact | N within 2 % | N error median / max | bias in 95 % interval | N slope within 20 % |")
@@ -173,18 +194,21 @@ def main(argv=None) -> int:
               f"{100 * r['N_err_median']:.2f} / {100 * r['N_err_max']:.2f} % | {100 * r['bias_coverage']:.1f} % "
               f"of {r['bias_cases']} | {100 * r['N_slope_within_20pct']:.0f} % (worst {100 * r['N_slope_err_max']:.1f} %) |")
     print("\nCompensation (N and B only; the bias follows the model's T dT)")
-    print("| preset | compensated B within 15 % | error median / max | uncompensated B / true (median, min) | "
-          "uncompensated ADEV max beyond 100 s / true floor (median) | uncompensated K or R reported |")
-    print("|---|---|---|---|---|---|")
+    print("| preset | compensated B within 15 % | error median / max | no temperature effect: within 15 %, max | "
+          "uncompensated B / true (median, min) | uncompensated ADEV max beyond 100 s / true floor (median) | "
+          "uncompensated K or R reported |")
+    print("|---|---|---|---|---|---|---|")
     for r in res["compensation"]:
         print(f"| {r['preset']} | {100 * r['B_within_15pct']:.0f} % of {r['cases']} | {100 * r['B_err_median']:.1f} / "
-              f"{100 * r['B_err_max']:.1f} % | {r['uncompensated_B_over_true_median']:.3g}x, "
+              f"{100 * r['B_err_max']:.1f} % | {100 * r['control_B_within_15pct']:.0f} %, {100 * r['control_B_err_max']:.1f} % | "
+              f"{r['uncompensated_B_over_true_median']:.3g}x, "
               f"{r['uncompensated_B_over_true_min']:.3g}x | {r['uncompensated_adev_max_over_floor_median']:.3g}x | "
               f"{100 * r['uncompensated_spurious_K_or_R']:.0f} % |")
     ok = all(r["contiguous"] and r["no_gap"] and r["covers_range"] for r in res["ramp"])
-    print(f"\nRamp -20 to 70 degC over 8 h: {len(res['ramp'])} runs, "
-          f"{res['ramp'][0]['bins']} bins of 5 degC each ({res['ramp'][0]['method']}), "
-          f"contiguous and covering the range: {'all' if ok else 'NOT all'}")
+    if res["ramp"]:
+        print(f"\nRamp -20 to 70 degC over 8 h: {len(res['ramp'])} runs, "
+              f"{res['ramp'][0]['bins']} bins of 5 degC each ({res['ramp'][0]['method']}), "
+              f"contiguous and covering the range: {'all' if ok else 'NOT all'}")
     print(f"({time.perf_counter() - t0:.0f} s)")
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1) + "\n")

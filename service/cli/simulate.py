@@ -72,6 +72,9 @@ def register(sub) -> None:
     p.add_argument("--preset", default="bmi088", metavar="NAME",
                    help="sensor preset: bmi088 (consumer MEMS), adis16448 (EuRoC), adis16405, stim300 (tactical), "
                         "white (default bmi088)")
+    p.add_argument("--model-file", default=None, metavar="JSON",
+                   help="the sensor model as JSON instead of a preset: an ImuModel dict, or a truth file "
+                        "(OUT.truth.json) whose model is simulated again, noise_per_degC included")
     for sensor in ("gyro", "accel"):
         for t in TERMS:
             p.add_argument(f"--{sensor}-{t}", type=finite_float, default=None, metavar="X", dest=f"{sensor}_{t}",
@@ -164,7 +167,7 @@ def _lazy_serial_class(base):
 def _model(args):
     from imunoise.analysis.simulate import ImuModel, SensorModel, preset
 
-    m = preset(args.preset)
+    m = _model_file(args.model_file) if args.model_file else preset(args.preset)
     if args.noise_only:
         m = ImuModel(gyro=SensorModel(noise=m.gyro.noise, lsb=m.gyro.lsb, range=m.gyro.range),
                      accel=SensorModel(noise=m.accel.noise, lsb=m.accel.lsb, range=m.accel.range),
@@ -207,6 +210,29 @@ def _model(args):
 
 _CHANNELS = ("gx", "gy", "gz", "ax", "ay", "az")
 _SENSORS = {"gyro": ("gx", "gy", "gz"), "accel": ("ax", "ay", "az")}
+
+
+def _model_file(path: str):
+    """An ImuModel from a JSON file: the model itself or a truth file holding it (ValueError: one line)."""
+    import json
+
+    from imunoise.analysis.simulate import ImuModel
+
+    try:
+        with open(path) as fh:
+            d = json.load(fh)
+    except OSError as e:
+        raise ValueError(f"--model-file {path}: {e.strerror or e}") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--model-file {path}: not JSON ({e.msg} at line {e.lineno})") from None
+    if isinstance(d, dict) and isinstance(d.get("model"), dict):
+        d = d["model"]
+    if not isinstance(d, dict) or not ("gyro" in d or "accel" in d):
+        raise ValueError(f"--model-file {path}: expected an ImuModel (gyro, accel, T_ref) or a truth file with one")
+    try:
+        return ImuModel.from_dict(d)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"--model-file {path}: {e}") from None
 
 
 def _parse_set(item: str):
@@ -346,6 +372,7 @@ def _serial_only_given(args) -> list[str]:
 def _file_only_given(args) -> list[str]:
     """The options of writing a recording that were given: the serial simulator uses none of them."""
     flags = [("out", "OUT"), ("format", "--format"), ("set", "--set"), ("noise_only", "--noise-only"),
+             ("model_file", "--model-file"),
              ("gravity_axis", "--gravity-axis"), ("warmup", "--warmup"), ("earth_rate", "--earth-rate"),
              ("temperature_steps", "--temperature-steps"), ("temperature_ramp", "--temperature-ramp")]
     flags += [(f"{sensor}_{t}", f"--{sensor}-{t}") for sensor in ("gyro", "accel") for t in TERMS]
@@ -448,7 +475,7 @@ def run(args) -> int:
     truth = dict(rec.meta["truth"])
     truth["file"] = str(written)
     truth["format"] = fmt or aio.detect(written) if written.exists() else fmt
-    truth["preset"] = args.preset
+    truth["preset"] = None if args.model_file else args.preset
     if profile is not None:
         from imunoise.analysis.simulate import truth_at_temperatures
 

@@ -217,3 +217,127 @@ def test_simulate_temperature_steps_and_their_truth(tmp_path):
     p = subprocess.run([str(BIN), "simulate", str(tmp_path / "x.csv"), "--temperature", "25", "--temperature-steps", "0,10"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "give one temperature" in p.stderr, p.stderr
+
+
+# -- noise terms that follow the temperature (the simulator) ---------------------------------------
+def _avar(y, m):
+    """Non-overlapped Allan variance of rate samples at m samples per average."""
+    k = len(y) // m
+    a = y[: k * m].reshape(k, m).mean(axis=1)
+    return 0.5 * np.mean(np.diff(a) ** 2)
+
+
+@pytest.mark.parametrize("term", ["N", "K", "B", "Q"])
+def test_a_term_given_per_sample_holds_its_local_value(term):
+    """noise(..., term=array): each half of the run has the Allan variance of its own coefficient
+    (white N^2/tau, random walk K^2 tau/3, flicker 0.664 B, quantization 3 Q^2/tau^2), and a walk
+    whose K changes does not jump in level where it does."""
+    from imunoise.analysis.simulate import avar_model, noise
+
+    rate, n = 100.0, 400_000
+    lo, hi = {"N": (1e-4, 3e-4), "K": (1e-5, 3e-5), "B": (1e-5, 3e-5), "Q": (1e-5, 3e-5)}[term]
+    coef = np.where(np.arange(n) < n // 2, lo, hi)
+    m = {"N": 10, "K": 2000, "B": 200, "Q": 10}[term]
+    ratios = {0: [], 1: []}
+    for seed in range(8):
+        y = noise(n, rate, **{term: coef}, rng=seed)
+        for half, v in ((0, lo), (1, hi)):
+            part = y[half * n // 2:(half + 1) * n // 2]
+            ratios[half].append(_avar(part, m) / float(avar_model(m / rate, **{term: v})))
+        if term == "K":  # no jump at the change: the step there is an ordinary increment
+            d = np.diff(y)
+            assert abs(d[n // 2 - 1]) < 6 * np.std(d[n // 2: n // 2 + 1000])
+    for half in (0, 1):
+        assert np.mean(ratios[half]) == pytest.approx(1.0, rel=0.12 if term in "KB" else 0.05), (term, half, ratios[half])
+    R = np.where(np.arange(n) < n // 2, 1e-6, 3e-6)
+    y = noise(n, rate, R=R)
+    assert np.diff(y)[: n // 2 - 1] * rate == pytest.approx(1e-6) and np.diff(y)[n // 2 + 1:] * rate == pytest.approx(3e-6)
+
+
+def test_simulate_noise_that_follows_the_temperature_and_its_truth(tmp_path):
+    """`--set gx.N@50=X --set gx.N/degC=S`: N is X at 50 degC (so X - 25 S at T_ref 25 degC), the
+    truth gives it per step, and the analysis finds it there within 3 %; a slope that would make N
+    negative inside the profile is refused in one line."""
+    from tests.service.conftest import BIN
+
+    out = tmp_path / "tn.parquet"
+    p = subprocess.run([str(BIN), "simulate", str(out), "--temperature-steps", "0,50", "--step-duration", "2400",
+                        "--ramp", "300", "--rate", "50", "--seed", "3", "--preset", "white",
+                        "--set", "gx.N@50=1.1e-4", "--set", "gx.N/degC=4e-7", "--set", "accel.N/degC=-1e-5"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    truth = json.loads(out.with_name(out.name + ".truth.json").read_text())
+    assert truth["channels"]["gx"]["terms"]["N"] == pytest.approx(1e-4)
+    assert truth["channels"]["gx"]["terms_per_degC"]["N"] == 4e-7 and truth["channels"]["ay"]["terms_per_degC"]["N"] == -1e-5
+    assert truth["model"]["gyro"]["noise_per_degC"][0] == {"N": 4e-7}
+    per_t = {round(r["temp_c"]): r["terms"] for r in truth["thermal"]["per_temperature"]}
+    assert per_t[0]["gx"]["N"] == pytest.approx(0.9e-4) and per_t[50]["gx"]["N"] == pytest.approx(1.1e-4)
+    assert per_t[0]["az"]["N"] == pytest.approx(1e-3 + 25 * 1e-5) and per_t[0]["gy"]["N"] == pytest.approx(1e-4)
+    p = subprocess.run([str(BIN), "analyze", str(out), "--by-temperature", "--json", "-", "-q"], capture_output=True,
+                       text=True, timeout=300)
+    d = json.loads(p.stdout)
+    for s in d["segments"]:
+        for c in ("gx", "gy", "az"):
+            assert s["channels"][c]["terms"]["N"]["value"] == pytest.approx(per_t[round(s["temp_c"])][c]["N"], rel=0.03)
+    # the same model again from its truth file
+    again = tmp_path / "again.csv"
+    p = subprocess.run([str(BIN), "simulate", str(again), "--model-file", str(out) + ".truth.json", "--temperature", "0",
+                        "--duration", "60", "--seed", "1"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    t2 = json.loads((tmp_path / "again.csv.truth.json").read_text())
+    assert t2["channels"]["gx"]["terms_per_degC"]["N"] == 4e-7 and t2["preset"] is None
+    for bad, says in ((["--set", "gx.N/degC=1e-5", "--temperature-steps", "-20,70"], "gx.N reaches 0 at -20 degC"),
+                      (["--set", "gx.N/degC=1e-7"], "give one"), (["--set", "gq.N/degC=1"], "expected CH.T=X"),
+                      (["--set", "gx.N@25=-1"], "cannot be negative"), (["--model-file", str(tmp_path / "none.json")],
+                                                                         "--model-file")):
+        p = subprocess.run([str(BIN), "simulate", str(tmp_path / "bad.csv"), *bad], capture_output=True, text=True,
+                           timeout=120)
+        assert p.returncode == 2 and says in p.stderr and p.stderr.count("\n") == 1, (bad, p.stderr)
+
+
+def test_the_mean_uncertainty_of_each_term():
+    """mean_sd: white noise N^2/T exactly; flicker the Allan variance times Barnes' B1(M, 0); the
+    random walk K^2 (t0 + T/3) of a walk from the recording's start; the whole run's B and K when
+    given."""
+    import math
+
+    from imunoise.analysis.thermal import barnes_b1_flicker, mean_sd
+
+    def terms(**kw):
+        return {k: {"value": kw.get(k)} for k in "QNBKR"}
+
+    assert mean_sd(terms(N=1e-4), 100.0, 50.0, 1000.0) == pytest.approx(1e-4 / 10)
+    assert barnes_b1_flicker(2) == 1.0 and barnes_b1_flicker(6) == pytest.approx(6 * math.log(6) / (10 * math.log(2)))
+    b = mean_sd(terms(B=1e-5), 100.0, 0.0, 600.0)
+    assert b == pytest.approx(1e-5 * math.sqrt(barnes_b1_flicker(6) * 2 * math.log(2) / math.pi))
+    assert mean_sd(terms(K=1e-6), 300.0, 600.0, 3600.0) == pytest.approx(1e-6 * math.sqrt(600 + 100))
+    # the slow terms of the compensated run replace the segment's own
+    assert mean_sd(terms(N=1e-4, K=1e-9), 100.0, 0.0, 100.0, terms(K=1e-6)) == pytest.approx(
+        math.sqrt(1e-8 / 100 + 1e-12 * 100 / 3))
+
+
+def test_a_ramp_with_readout_noise_has_no_gap_between_bins():
+    """The temperature's readout noise makes the seconds at a bin's edge flicker between two bins:
+    they join the bin before, so each bin starts where the previous one stops."""
+    rate = 10.0
+    t = np.arange(int(6 * 3600 * rate)) / rate
+    T = -20.0 + 60.0 * t / t[-1] + 0.03 * np.random.default_rng(1).standard_normal(t.size)
+    seg = segment(t, T, method="bins", bin_width_c=5.0)
+    assert len(seg.segments) == 12
+    assert all(b.start == a.stop for a, b in zip(seg.segments[:-1], seg.segments[1:]))
+    assert seg.segments[0].start < rate * 2 and seg.segments[-1].stop == len(t)
+
+
+def test_thermal_html_report(tmp_path):
+    """The report of a thermal analysis: the profile, each channel's overlaid ADEV and trends, the
+    tables, the compensated run; analyze --html writes it."""
+    from imunoise.analysis.report import html
+
+    d = analyze_by_temperature(chamber(0))
+    page = html(d, plotly="cdn")
+    assert "Noise and bias by temperature" in page and "thermal-profile" in page
+    for c in ("gx", "gy"):
+        assert f"thermal-adev-{c}" in page and f"thermal-trends-{c}" in page
+    assert "Temperature-compensated whole run" in page and "compensated-gx" in page
+    assert page.count("<tr><td>1</td>") + page.count("<tr><td>1 (") >= 2  # the per-segment table of each channel
+    assert len(d["profile"]["t_s"]) <= 2000 and d["profile"]["temp_c"][0] == pytest.approx(-20.0, abs=0.5)
