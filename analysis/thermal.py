@@ -264,6 +264,8 @@ def options_from(bins="auto", tolerance_c: float = 0.5, min_plateau_s: float = 1
     if bias_degree is not None and (isinstance(bias_degree, bool) or int(bias_degree) != bias_degree
                                     or not 0 <= int(bias_degree) <= 5):
         raise ValueError(f"bias_degree must be an integer from 0 to 5, not {bias_degree!r}")
+    if bias_degree is not None:
+        opts["bias_degree"] = int(bias_degree)
     return opts
 
 

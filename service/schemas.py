@@ -260,8 +260,8 @@ def _option_ok(k: str, v: Any) -> bool:
         return _is_num(v) and v > 0
     if k == "settle_s":
         return _is_num(v) and v >= 0
-    if k == "bias_degree":
-        return isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 5
+    if k == "bias_degree":  # JSON Schema's integer: 2 and 2.0 alike
+        return _is_num(v) and float(v).is_integer() and 0 <= v <= 5
     if k == "channels":
         return (isinstance(v, str) and bool(v.strip())) or (
             isinstance(v, list) and bool(v) and all(isinstance(c, str) and c.strip() for c in v))

@@ -253,7 +253,8 @@ def test_a_server_with_auth_all_declares_the_token_on_reads(tmp_path):
     {"by_temperature": True, "bins": "ramp"}, {"by_temperature": False, "tolerance_c": 0.5},
     {"by_temperature": True, "tolerance_c": 0}, {"by_temperature": True, "settle_s": 0},
     {"by_temperature": True, "settle_s": -1}, {"by_temperature": True, "min_plateau_s": 600},
-    {"by_temperature": True, "bias_degree": 2}, {"by_temperature": True, "bias_degree": 2.5},
+    {"by_temperature": True, "bias_degree": 2}, {"by_temperature": True, "bias_degree": 2.0},
+    {"by_temperature": True, "bias_degree": 2.5},
     {"by_temperature": True, "bias_degree": 6}, {"by_temperature": True, "bias_degree": True},
     {"by_temperature": True, "compensate": False}, {"compensate": False}, {"by_temperature": True, "compensate": 0},
 ])
