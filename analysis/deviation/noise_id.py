@@ -146,31 +146,21 @@ def _moments3(y, f0, f1, f2, f3, u0, u1, u2, u3, q0, q1, q2, q3, w):
     return u0, u1, u2, u3, q0, q1, q2, q3, w
 
 
-@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"}, aot=("float64[::1], int64[::1], int64",))
-def lag1_acf_many(x, ms, dmax):
-    """Lag-1 autocorrelations of x[::m] differenced d = 0 .. dmax (2 or 3) times, for all m.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"},
+      aot=("float64[::1], int64, int64, int64, int64[::1], int64, float64[:, ::1], int64[::1], int64[::1]",))
+def lag1_sweep(x, off, g0, g1, ms, dmax, st, nxt, cnt):
+    """Advance the lag-1 sweep of :func:`lag1_acf_many` over the points g0 <= i < g1 of the phase.
 
-    One sequential sweep over x in cache-sized blocks; inside a block every factor m visits
-    its decimated points (strided reads that now hit the cache), so the whole set of taus
-    costs one read of the phase array plus sum(N/m) point updates. At each point the new
-    sample extends the differences of every order backwards, and per order d the sum and
-    the sum of squares of its values shifted by the order's first value are accumulated (the
-    shift keeps these one-pass moments accurate: shifted values are of the size of their
-    spread, not of an offset). The lag-1 products follow from the next order's squares,
-    sum z_i z_{i+1} = (sum_{i<n-1} z_i^2 + sum_{i>0} z_i^2 - sum (z_{i+1} - z_i)^2) / 2,
-    which keeps few values live per point.
-
-    Returns an array (len(ms), dmax + 1); nan where fewer than 3 differenced points exist or
-    the differenced series is constant.
+    ``x[j]`` is the phase point ``off + j``: the whole series (off = 0) or a chunk of it that
+    holds the points g0 - dmax - 1 .. g1 - 1 (the unit-stride path rereads the dmax + 1 points
+    before a block). ``st`` (T, 17), ``nxt`` and ``cnt`` (T,) are the sweep's state, zeros at the
+    start, carried from chunk to chunk. g0 must be a multiple of the block (16384 points) and g1
+    too unless it is the series' end: then a chunked sweep visits the same blocks as one call over
+    the whole series, and gives the same bits.
     """
-    N = x.shape[0]
     T = ms.shape[0]
-    # state: f0..f3 | S1_0..3 | S2_0..3 | W (raw squares of order dmax+1) | a b c e (latest raw)
-    st = np.zeros((T, 17))
-    nxt = np.zeros(T, dtype=np.int64)
-    cnt = np.zeros(T, dtype=np.int64)
-    for b0 in range(0, N, _BLOCK):
-        b1 = min(N, b0 + _BLOCK)
+    for b0 in range(g0, g1, _BLOCK):
+        b1 = min(g1, b0 + _BLOCK)
         for k in range(T):
             i = nxt[k]
             if i >= b1:
@@ -184,7 +174,7 @@ def lag1_acf_many(x, ms, dmax):
             a, b, c, e = s[13], s[14], s[15], s[16]
             t = cnt[k]
             while t <= dmax + 1 and i < b1:  # start-up: orders begin one point apart
-                v = x[i]
+                v = x[i - off]
                 if t == 0:
                     f0 = v
                 z = v - f0
@@ -228,7 +218,7 @@ def lag1_acf_many(x, ms, dmax):
                 # unit stride: the moments in a loop without a recurrence, which LLVM
                 # vectorises (each difference recomputed from the points, bit for bit what
                 # extending the previous one gives): 3x faster than the loop below
-                y = x[i - dmax - 1:i + nloc]
+                y = x[i - off - dmax - 1:i - off + nloc]
                 if dmax == 2:
                     u0, u1, u2, q0, q1, q2, w = _moments2(y, f0, f1, f2, u0, u1, u2, q0, q1, q2, w)
                 else:
@@ -244,7 +234,7 @@ def lag1_acf_many(x, ms, dmax):
             t += nloc
             if dmax == 2:
                 for j in range(nloc):
-                    v = x[i0 + j * m]
+                    v = x[i0 - off + j * m]
                     bv = v - a
                     cv = bv - b
                     ev = cv - c
@@ -263,7 +253,7 @@ def lag1_acf_many(x, ms, dmax):
                     c = cv
             else:
                 for j in range(nloc):
-                    v = x[i0 + j * m]
+                    v = x[i0 - off + j * m]
                     bv = v - a
                     cv = bv - b
                     ev = cv - c
@@ -292,16 +282,23 @@ def lag1_acf_many(x, ms, dmax):
             s[13], s[14], s[15], s[16] = a, b, c, e
             nxt[k] = i
             cnt[k] = t
+    return 0
+
+
+@njit(cache=True, nogil=True, aot=("int64[::1], int64, float64[:, ::1], int64[::1], float64[:, ::1]",))
+def lag1_finish(ms, dmax, st, cnt, tails):
+    """The lag-1 autocorrelations from the sweep's state; ``tails[k, j]`` is the decimated point
+    ``(n0 - nl + j) ms[k]`` of the phase, for the last nl = min(n0, dmax + 2) of its n0 = cnt[k]."""
+    T = ms.shape[0]
     out = np.full((T, dmax + 1), np.nan)
     last = np.zeros(5)
     for k in range(T):
         n0 = cnt[k]
-        m = ms[k]
         s = st[k]
         # the last raw value of every order, from the last dmax + 2 points
         nl = min(n0, dmax + 2)
         for j in range(nl):
-            last[j] = x[(n0 - nl + j) * m]
+            last[j] = tails[k, j]
         for d in range(dmax + 1):
             nd = n0 - d
             if nd < 3:
@@ -325,6 +322,51 @@ def lag1_acf_many(x, ms, dmax):
             if den > 0.0:
                 out[k, d] = num / den
     return out
+
+
+
+
+def lag1_tail_index(ms: np.ndarray, cnt: np.ndarray, dmax: int) -> np.ndarray:
+    """Phase indices (T, dmax + 2) of the points :func:`lag1_finish` reads (-1: none)."""
+    out = np.full((ms.shape[0], dmax + 2), -1, dtype=np.int64)
+    for k in range(ms.shape[0]):
+        n0 = int(cnt[k])
+        nl = min(n0, dmax + 2)
+        for j in range(nl):
+            out[k, j] = (n0 - nl + j) * int(ms[k])
+    return out
+
+
+def lag1_state(ms: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The zero state (st, nxt, cnt) of a sweep over the factors ``ms``."""
+    T = ms.shape[0]
+    return np.zeros((T, 17)), np.zeros(T, dtype=np.int64), np.zeros(T, dtype=np.int64)
+
+
+def lag1_acf_many(x, ms, dmax):
+    """Lag-1 autocorrelations of x[::m] differenced d = 0 .. dmax (2 or 3) times, for all m.
+
+    One sequential sweep over x in cache-sized blocks; inside a block every factor m visits
+    its decimated points (strided reads that now hit the cache), so the whole set of taus
+    costs one read of the phase array plus sum(N/m) point updates. At each point the new
+    sample extends the differences of every order backwards, and per order d the sum and
+    the sum of squares of its values shifted by the order's first value are accumulated (the
+    shift keeps these one-pass moments accurate: shifted values are of the size of their
+    spread, not of an offset). The lag-1 products follow from the next order's squares,
+    sum z_i z_{i+1} = (sum_{i<n-1} z_i^2 + sum_{i>0} z_i^2 - sum (z_{i+1} - z_i)^2) / 2,
+    which keeps few values live per point.
+
+    Returns an array (len(ms), dmax + 1); nan where fewer than 3 differenced points exist or
+    the differenced series is constant.
+    """
+    ms = np.ascontiguousarray(ms, dtype=np.int64)
+    st, nxt, cnt = lag1_state(ms)
+    lag1_sweep(x, 0, 0, x.shape[0], ms, int(dmax), st, nxt, cnt)
+    idx = lag1_tail_index(ms, cnt, int(dmax))
+    tails = np.zeros((ms.shape[0], 5))
+    ok = idx >= 0
+    tails[:, : idx.shape[1]][ok] = x[idx[ok]]
+    return lag1_finish(ms, int(dmax), st, cnt, tails)
 
 
 def lag1_acf(x: np.ndarray, m: int, dmax: int) -> np.ndarray:

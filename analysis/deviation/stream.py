@@ -1,0 +1,430 @@
+"""The overlapping Allan deviation of a series read in chunks, in bounded memory (issue #23).
+
+A 72 h run at 1 kHz holds 2.6e8 samples per channel: its phase alone (2 GB a channel) does not
+belong in memory beside five others. :func:`stream_oadev` computes what
+:func:`imunoise.analysis.oadev` computes (``data_type="freq"``), from an input it reads twice in
+chunks, with every channel's phase in a file of its own (:class:`PhaseSpool`) and nothing of the
+series' size in memory:
+
+1. First read: each channel's mean, as the batch engine takes it (the double-double sums of
+   64-sample blocks, added exactly; :func:`imunoise.analysis.deviation.kernels.freq_means`).
+2. Second read: the phase, integrated by the batch engine's own kernel with the double-double
+   offset of each chunk (its exact prefix sum), so every phase value is bit for bit the batch
+   one, appended to the spool.
+3. Per channel, sequential windows of the spool (``window`` points, plus the span the factors
+   reach): the sums of squared second differences of the short factors by the batch kernel
+   (``fused_small``, cache-blocked, the octaves fused), the lag-1 noise-identification sweep
+   (its state carried from window to window, the same blocks in the same order: the same bits),
+   and for each long factor m three windows ``x[a:b], x[a+m:b+m], x[a+2m:b+2m]`` read side by
+   side. Where fewer than 30 averages remain, B1 reads its few decimated points from the spool
+   and R(n) (only for phase-modulation noise) its block sums in one more sequential pass.
+
+What differs from the batch engine is only the order in which the sums of squares add their
+terms (windows instead of thread chunks): deviations and intervals agree within about 1e-15
+relative, the term counts, the identified noise and the EDFs exactly
+(tests/deviation/test_stream.py). Memory: the input chunk, one window (default 2^22 points) plus
+the factors' span (at most 2^20 points), three windows for the long factors: about 100 MB,
+whatever the series' length. Disk: 8 bytes per sample and channel, in ``spool_dir`` (default the
+system's temporary directory), removed at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from fractions import Fraction
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+
+from imunoise.analysis.deviation import _nb_diff, _nb_phase, _nb_stream, noise_id
+from imunoise.analysis.deviation.api import _n_terms, valid_factors
+from imunoise.analysis.deviation.confidence import chi2_interval, edf_for
+from imunoise.analysis.deviation.kernels import _FUSE_SPAN
+from imunoise.analysis.deviation.result import DeviationResult
+
+#: phase points per window of the third step (a multiple of the lag-1 sweep's block)
+WINDOW = 1 << 22
+_LAG1_BLOCK = noise_id._BLOCK
+_PHASE_BLOCK = _nb_phase._BLOCK
+
+
+class PhaseSpool:
+    """Each channel's phase in a file of raw float64 in a directory of its own (removed by
+    :meth:`close`): appended in order, read back by ranges (``os.pread``, no memory map, so
+    that what was read does not stay resident in the process)."""
+
+    def __init__(self, channels: int, directory=None):
+        self.dir = tempfile.mkdtemp(prefix="imunoise-phase-", dir=directory)
+        self._fds = [os.open(os.path.join(self.dir, f"x{c}.f64"), os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
+                     for c in range(int(channels))]
+        self.n = 0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def append(self, c: int, x: np.ndarray) -> None:
+        """Append phase points to channel ``c`` (all channels must be appended alike)."""
+        buf = memoryview(np.ascontiguousarray(x, dtype=np.float64)).cast("B")
+        while buf:
+            k = os.write(self._fds[c], buf)
+            buf = buf[k:]
+
+    def grow(self, k: int) -> None:
+        """Say that every channel now holds ``k`` more points."""
+        self.n += int(k)
+
+    def read(self, c: int, a: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Points ``a <= i < b`` of channel ``c`` (clipped to what is there)."""
+        a, b = max(0, int(a)), min(self.n, int(b))
+        n = max(0, b - a)
+        out = np.empty(n) if out is None else out[:n]
+        mv = memoryview(out).cast("B")
+        got = 0
+        while got < mv.nbytes:
+            k = os.preadv(self._fds[c], [mv[got:]], (a * 8) + got)
+            if k <= 0:
+                raise OSError(f"{self.dir}: the phase spool ended early (read {got} of {mv.nbytes} bytes)")
+            got += k
+        return out
+
+    def point(self, c: int, i: int) -> float:
+        return float(self.read(c, i, i + 1)[0])
+
+    def close(self) -> None:
+        for fd in self._fds:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._fds = []
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _aligned(chunks: Iterable[np.ndarray], k: int, block: int) -> Iterator[np.ndarray]:
+    """The rows of ``chunks`` again, in pieces whose lengths are multiples of ``block`` (the last
+    excepted), so that the phase kernels' 64-sample blocks fall where the batch engine's do."""
+    carry = np.empty((0, k))
+    for ch in chunks:
+        ch = np.asarray(ch, dtype=np.float64)
+        if ch.ndim == 1:
+            ch = ch[:, None]
+        if ch.shape[1] != k:
+            raise ValueError(f"a chunk has {ch.shape[1]} channels, the first had {k}")
+        if carry.shape[0]:
+            ch = np.concatenate([carry, ch])
+        cut = ch.shape[0] // block * block
+        if cut:
+            yield ch[:cut]
+        carry = ch[cut:]
+    if carry.shape[0]:
+        yield carry
+
+
+def _first(source: Callable[[], Iterable[np.ndarray]]) -> tuple[int, bool, Iterator[np.ndarray]]:
+    """(channels, 1-D?, the chunks) of a new read of the source."""
+    it = iter(source())
+    for ch in it:
+        ch = np.asarray(ch)
+        if ch.shape[0] == 0:
+            continue
+        k = 1 if ch.ndim == 1 else ch.shape[1]
+
+        def again():
+            yield ch
+            yield from it
+        return k, ch.ndim == 1, again()
+    raise ValueError("the input holds no samples")
+
+
+def _means(source, block):
+    """(n, k, means, 1-D?): the batch engine's compensated means, from one read."""
+    k, one_d, it = _first(source)
+    parts = [[] for _ in range(k)]
+    n = 0
+    for ch in _aligned(it, k, block):
+        for c in range(k):
+            hi, lo, bad = _nb_phase.chunk_sums1(np.ascontiguousarray(ch[:, c]), 0, ch.shape[0], 0.0)
+            if bad:
+                raise ValueError(f"data contains {int(bad)} NaN or infinite value(s); remove or split the record at them first")
+            parts[c] += [hi, lo]
+        n += ch.shape[0]
+    if n < 3:
+        raise ValueError(f"data too short: {n} freq samples, need at least 3 for a deviation")
+    return n, k, np.array([math.fsum(p) / n for p in parts]), one_d
+
+
+def _phase(source, k, means, rate, spool: PhaseSpool, block):
+    """Integrate the input into the spool, chunk by chunk, bit for bit the batch phase."""
+    acc = [Fraction(0)] * k
+    last = np.zeros(k)
+    for c in range(k):
+        spool.append(c, np.zeros(1))  # x_0 = 0
+    spool.grow(1)
+    dt = 1.0 / rate
+    _, _, it = _first(source)
+    for ch in _aligned(it, k, block):
+        n = ch.shape[0]
+        x = np.empty(n + 1)
+        for c in range(k):
+            y = np.ascontiguousarray(ch[:, c])
+            hi = float(acc[c])
+            lo = float(acc[c] - Fraction(hi))
+            x[0] = last[c]
+            _nb_phase.integrate1(y, 0, n, float(means[c]), hi, lo, dt, x)
+            spool.append(c, x[1:])
+            last[c] = x[n]
+            s_hi, s_lo, _ = _nb_phase.chunk_sums1(y, 0, n, float(means[c]))
+            acc[c] += Fraction(float(s_hi)) + Fraction(float(s_lo))
+        spool.grow(n)
+
+
+def _b1_points(p: np.ndarray, m: int) -> float:
+    """:func:`noise_id.b1_ratio` (not first-differenced) from the points p[i] = x[i m],
+    i <= n: the same operations in the same order (Python floats are IEEE doubles)."""
+    n = len(p) - 1
+    if n < 2:
+        return float("nan")
+    avg = [(float(p[i + 1]) - float(p[i])) / m for i in range(n)]
+    s = 0.0
+    for v in avg:
+        s += v
+    mean = s / n
+    ss = (avg[0] - mean) ** 2
+    sd = 0.0
+    prev = avg[0]
+    for i in range(1, n):
+        cur = avg[i]
+        ss += (cur - mean) ** 2
+        sd += (cur - prev) ** 2
+        prev = cur
+    svar = ss / (n - 1)
+    avar = 0.5 * sd / (n - 1)
+    return float("nan") if avar <= 0.0 else svar / avar
+
+
+def _rn(spool: PhaseSpool, c: int, m: int, window: int) -> float:
+    """:func:`noise_id.rn_ratio` at factor m from the spool: its block sums in one sequential
+    pass, its strided terms point by point (few: the B1 regime leaves fewer than 30 averages)."""
+    N = len(spool)
+    if N < 3 * m + 1:
+        return float("nan")
+    b = m // 64
+    if b < 2:  # m < 128: the series is short (N < 30 m), read it whole
+        return float(noise_id.rn_ratio(spool.read(c, 0, N), m))
+    r = m % b
+    mb = m // b
+    nb = N // b
+    offs = (r, (2 * r) % b, (3 * r) % b)
+    x0 = spool.point(c, 0)
+    P = np.zeros(nb + 1)
+    R = np.zeros((3, nb + 1))
+    step = max(1, window // b) * b
+    offs_a = np.array(offs, dtype=np.int64)
+    for a in range(0, nb * b + 1, step):  # windows of whole blocks; a block never straddles two
+        w = spool.read(c, a, a + step)
+        _nb_stream.rn_blocks(w, a, b, N, nb, offs_a, x0, P, R)
+    for k in range(1, nb + 1):
+        P[k] += P[k - 1]
+    k1 = mb
+    k2 = 2 * mb + (2 * r) // b
+    k3 = 3 * mb + (3 * r) // b
+    sm = 0.0
+    nm = 0
+    q = 0
+    while q * b + 3 * m <= N and q + k3 < nb + 1:
+        p0 = P[q]
+        p1 = P[q + k1] + R[0, q + k1]
+        p2 = P[q + k2] + R[1, q + k2]
+        p3 = P[q + k3] + R[2, q + k3]
+        d = (p3 - 3.0 * p2 + 3.0 * p1 - p0) / m
+        sm += d * d
+        nm += 1
+        q += 1
+    sa = 0.0
+    na = 0
+    j = 0
+    while j + 2 * m < N:
+        x_j, x_m, x_2m = spool.point(c, j), spool.point(c, j + m), spool.point(c, j + 2 * m)
+        d = x_2m - 2.0 * x_m + x_j
+        sa += d * d
+        na += 1
+        j += b
+    if nm == 0 or na == 0 or sa <= 0.0:
+        return float("nan")
+    return (sm / nm) / (sa / na)
+
+
+def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="octave", confidence: float = 0.683,
+                 *, spool_dir=None, window: int = WINDOW, progress=None) -> DeviationResult:
+    """Overlapping Allan deviation of rate samples read in chunks (module docstring).
+
+    Parameters
+    ----------
+    source : callable
+        Called twice; each call returns an iterable of chunks of the same rate samples, in order,
+        each an array (n_i,) or (n_i, channels), SI (rad/s, m/s^2). Any chunk sizes.
+    rate : float
+        Sample rate, Hz (tau0 = 1/rate).
+    taus, confidence
+        As for :func:`imunoise.analysis.oadev`.
+    spool_dir : path, optional
+        Where the phase spool goes (8 bytes per sample and channel; default the system's
+        temporary directory).
+    window : int
+        Phase points per window of the sums (a multiple of 16384; memory about 8 x 3 x window
+        bytes for the long factors).
+    progress : callable(fraction, message), optional
+
+    Returns
+    -------
+    DeviationResult
+        Exactly the fields of ``oadev(data, rate, "freq", taus, confidence)`` for the whole
+        series, 2-D (channels last) for 2-D chunks.
+    """
+    rate = float(rate)
+    if not (rate > 0 and math.isfinite(rate)):
+        raise ValueError(f"rate must be a positive number of samples per second, got {rate!r}")
+    confidence = float(confidence)
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be between 0 and 1, got {confidence!r}")
+    window = max(_LAG1_BLOCK, int(window) // _LAG1_BLOCK * _LAG1_BLOCK)
+    prog = progress or (lambda f, msg: None)
+    prog(0.0, "means")
+    n, k, means, one_d = _means(source, _PHASE_BLOCK)
+    N = n + 1
+    m = valid_factors("oadev", N, rate, taus)
+    if m.size == 0:
+        raise ValueError(f"no valid tau for oadev: {N} phase points at rate {rate:g} Hz and taus={taus!r}")
+    tau = m / rate
+    nterms = _n_terms("oadev", N, m).astype(np.int64)
+    shape = (len(m), k)
+    dev, lo, hi, edf = (np.empty(shape) for _ in range(4))
+    alpha = np.empty(shape, dtype=np.int64)
+    with PhaseSpool(k, spool_dir) as spool:
+        prog(0.1, "phase")
+        _phase(source, k, means, rate, spool, _PHASE_BLOCK)
+        for c in range(k):
+            prog(0.3 + 0.7 * c / k, f"channel {c + 1} of {k}")
+            S, a_c = _channel(spool, c, m, nterms, window)
+            dev[:, c] = np.sqrt(S / (2.0 * nterms * tau**2))
+            alpha[:, c] = a_c
+            edf[:, c] = [edf_for("oadev", int(a), int(mm), N) for a, mm in zip(a_c, m)]
+            lo[:, c], hi[:, c] = chi2_interval(dev[:, c], edf[:, c], confidence)
+    prog(1.0, "done")
+    nn = np.repeat(nterms[:, None], k, axis=1)
+    mean = means
+    if one_d and k == 1:
+        dev, lo, hi, edf, nn, alpha = (v[:, 0] for v in (dev, lo, hi, edf, nn, alpha))
+        mean = means[0]
+    return DeviationResult("oadev", tau, m, dev, lo, hi, edf, nn, alpha, confidence, mean)
+
+
+def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, window: int):
+    """(S_m sums of squares, identified alpha) of channel c, from sequential windows."""
+    N = len(spool)
+    small = 2 * m <= _FUSE_SPAN
+    ms, ml = np.ascontiguousarray(m[small]), m[~small]
+    S = np.zeros(m.size)
+    # the noise identification of identify_many: which factors, and by which estimator
+    kind = "oadev"
+    averages = (N - 1) // np.maximum(m, 1)
+    own = averages >= noise_id.ID_MIN_AVERAGES[kind]
+    acf = own & (averages >= noise_id.ACF_MIN_AVERAGES)
+    extra = None  # identify_many's fallback factor when no factor of the call has enough averages
+    if not own.any():
+        m_cut = (N - 1) // noise_id.ID_MIN_AVERAGES[kind]
+        extra = m_cut if m_cut >= 1 else None
+    acf_ms = list(m[acf])
+    if extra is not None and (N - 1) // extra >= noise_id.ACF_MIN_AVERAGES:
+        acf_ms.append(extra)
+    acf_ms = np.ascontiguousarray(acf_ms, dtype=np.int64)
+    dmax = 2
+    st, nxt, cnt = noise_id.lag1_state(acf_ms)
+    pad = dmax + 1
+    span = 2 * int(ms[-1]) if ms.size else 0
+    n_max = N - 2 * int(ms[0]) if ms.size else 0
+    part = np.zeros(ms.size)
+    buf = np.empty(pad + window + span)
+    for g0 in range(0, N, window):
+        lo_i = max(0, g0 - pad)
+        w = spool.read(c, lo_i, min(N, g0 + window + span), out=buf)
+        if acf_ms.size:
+            noise_id.lag1_sweep(w, lo_i, g0, min(N, g0 + window), acf_ms, dmax, st, nxt, cnt)
+        if ms.size and g0 < n_max:
+            x = w[g0 - lo_i:]
+            _nb_diff.fused_small(x, ms, 2, 0, min(window, n_max - g0), part)
+    S[small] = part
+    for j, mm in zip(np.flatnonzero(~small), ml):
+        S[j] = _long_sum(spool, c, int(mm), window)
+    # the identification
+    r1 = None
+    if acf_ms.size:
+        idx = noise_id.lag1_tail_index(acf_ms, cnt, dmax)
+        tails = np.zeros((acf_ms.size, 5))
+        for i in range(idx.shape[0]):
+            for j in range(idx.shape[1]):
+                if idx[i, j] >= 0:
+                    tails[i, j] = spool.point(c, int(idx[i, j]))
+        r1 = noise_id.lag1_finish(acf_ms, dmax, st, cnt, tails)
+    r1_of = {int(mm): r1[i] for i, mm in enumerate(acf_ms)} if r1 is not None else {}
+
+    def identify(mm: int, n_terms: int) -> int:
+        if (N - 1) // mm >= noise_id.ACF_MIN_AVERAGES:
+            return noise_id._from_acf(kind, r1_of[mm])
+        return _from_b1(spool, c, mm, n_terms, window)
+
+    out = np.zeros(m.size, dtype=np.int64)
+    for i in np.flatnonzero(own):
+        out[i] = identify(int(m[i]), int(nterms[i]))
+    if not own.all():
+        if own.any():
+            last = int(out[own][np.argmax(m[own])])
+        else:
+            last = identify(extra, noise_id._terms(kind, N, extra)) if extra is not None else 0
+        out[~own] = last
+    return S, out
+
+
+def _from_b1(spool, c, m, n_terms, window) -> int:
+    """noise_id._from_b1 for the overlapping ADEV, from the spool."""
+    N = len(spool)
+    nav = (N - 1) // m
+    p = np.array([spool.point(c, i * m) for i in range(nav + 1)])
+    b1 = _b1_points(p, m)
+    nb = int(n_terms)
+    if not np.isfinite(b1) or nb < 2:
+        return 0
+    mu = noise_id.b1_mu(b1, nb)
+    if mu == -2:
+        rn = _rn(spool, c, m, window)
+        if np.isfinite(rn):
+            return 2 if rn < noise_id.rn_boundary(m) else 1
+        return 2
+    return noise_id._MU_TO_ALPHA[mu]
+
+
+def _long_sum(spool: PhaseSpool, c: int, m: int, window: int) -> float:
+    """sum_{i < N - 2m} ((x[i+2m] - x[i+m]) - (x[i+m] - x[i]))^2 from three windows side by side."""
+    N = len(spool)
+    n = N - 2 * m
+    acc = 0.0
+    b0, b1, b2 = np.empty(window), np.empty(window), np.empty(window)
+    for a in range(0, n, window):
+        e = min(n, a + window)
+        x0 = spool.read(c, a, e, out=b0)
+        x1 = spool.read(c, a + m, e + m, out=b1)
+        x2 = spool.read(c, a + 2 * m, e + 2 * m, out=b2)
+        acc += _nb_stream.sq2_three(x0, x1, x2)
+    return acc
+
+
+__all__ = ["stream_oadev", "PhaseSpool", "WINDOW"]
