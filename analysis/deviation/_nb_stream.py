@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from imunoise.analysis._jit import njit
+from imunoise.analysis.deviation._nb_phase import _integrate_blocks
 
 _FM = {"reassoc", "contract"}
 
@@ -51,4 +52,13 @@ def rn_blocks(w, a, b, N, nb, offs, x0, P, R):
             for i in range(base, base + b):
                 s += w[i - a] - x0
             P[k + 1] = s
+    return 0
+
+
+@njit(cache=True, nogil=True, aot=("float64[::1], float64, float64[::1], float64, float64[::1]",))
+def integrate_carry(y, sh, hl, dt, x):
+    """The batch engine's phase integration of one chunk (``_nb_phase._integrate_blocks``):
+    x[r + 1] for the chunk's rows r, with the double-double running sum ``hl = [hi, lo]`` carried
+    in place from the chunk before, exactly as one uninterrupted integration advances it."""
+    _integrate_blocks(y, 0, y.shape[0], sh, hl, dt, x)
     return 0

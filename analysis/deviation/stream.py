@@ -8,9 +8,9 @@ series' size in memory:
 
 1. First read: each channel's mean, as the batch engine takes it (the double-double sums of
    64-sample blocks, added exactly; :func:`imunoise.analysis.deviation.kernels.freq_means`).
-2. Second read: the phase, integrated by the batch engine's own kernel with the double-double
-   offset of each chunk (its exact prefix sum), so every phase value is bit for bit the batch
-   one, appended to the spool.
+2. Second read: the phase, integrated by the batch engine's own kernel with its double-double
+   running sum carried from chunk to chunk, so every phase value is bit for bit the batch one
+   (on one thread), appended to the spool.
 3. Per channel, sequential windows of the spool (``window`` points, plus the span the factors
    reach): the sums of squared second differences of the short factors by the batch kernel
    (``fused_small``, cache-blocked, the octaves fused), the lag-1 noise-identification sweep
@@ -34,7 +34,6 @@ import math
 import os
 import shutil
 import tempfile
-from fractions import Fraction
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
@@ -48,6 +47,17 @@ from imunoise.analysis.deviation.result import DeviationResult
 #: phase points per window of the third step (a multiple of the lag-1 sweep's block)
 WINDOW = 1 << 22
 _LAG1_BLOCK = noise_id._BLOCK
+#: points read before each window (the lag-1 sweep rereads 3; 8 keeps the window's first point
+#: 64-byte aligned)
+_PAD = 8
+
+
+def _aligned_buffer(n: int) -> np.ndarray:
+    """n float64 whose point _PAD is 64-byte aligned (the kernels' vector loops split as on the
+    batch engine's page-aligned phase)."""
+    raw = np.empty(n + 8)
+    shift = (-(raw.ctypes.data + 8 * _PAD) % 64) // 8
+    return raw[shift:shift + n]
 _PHASE_BLOCK = _nb_phase._BLOCK
 
 
@@ -163,8 +173,11 @@ def _means(source, block):
 
 
 def _phase(source, k, means, rate, spool: PhaseSpool, block):
-    """Integrate the input into the spool, chunk by chunk, bit for bit the batch phase."""
-    acc = [Fraction(0)] * k
+    """Integrate the input into the spool, chunk by chunk: one uninterrupted integration by the
+    batch kernel (its double-double running sum carried across chunks), so the phase is bit for
+    bit that of the batch engine on one thread (on several, each thread's piece restarts from an
+    exactly rounded offset, which may move a value by an ulp)."""
+    hl = [np.zeros(2) for _ in range(k)]
     last = np.zeros(k)
     for c in range(k):
         spool.append(c, np.zeros(1))  # x_0 = 0
@@ -175,15 +188,10 @@ def _phase(source, k, means, rate, spool: PhaseSpool, block):
         n = ch.shape[0]
         x = np.empty(n + 1)
         for c in range(k):
-            y = np.ascontiguousarray(ch[:, c])
-            hi = float(acc[c])
-            lo = float(acc[c] - Fraction(hi))
             x[0] = last[c]
-            _nb_phase.integrate1(y, 0, n, float(means[c]), hi, lo, dt, x)
+            _nb_stream.integrate_carry(np.ascontiguousarray(ch[:, c]), float(means[c]), hl[c], dt, x)
             spool.append(c, x[1:])
             last[c] = x[n]
-            s_hi, s_lo, _ = _nb_phase.chunk_sums1(y, 0, n, float(means[c]))
-            acc[c] += Fraction(float(s_hi)) + Fraction(float(s_lo))
         spool.grow(n)
 
 
@@ -349,14 +357,17 @@ def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, windo
     acf_ms = np.ascontiguousarray(acf_ms, dtype=np.int64)
     dmax = 2
     st, nxt, cnt = noise_id.lag1_state(acf_ms)
-    pad = dmax + 1
+    pad = _PAD
     span = 2 * int(ms[-1]) if ms.size else 0
     n_max = N - 2 * int(ms[0]) if ms.size else 0
     part = np.zeros(ms.size)
-    buf = np.empty(pad + window + span)
+    buf = _aligned_buffer(pad + window + span)
     for g0 in range(0, N, window):
         lo_i = max(0, g0 - pad)
-        w = spool.read(c, lo_i, min(N, g0 + window + span), out=buf)
+        # point g0 lands at buf[pad], 64-byte aligned as the batch engine's phase buffer is: the
+        # vectorised kernels then split their loops alike (with reassociation allowed, where a
+        # loop's vector body starts changes the last bits of the sums)
+        w = spool.read(c, lo_i, min(N, g0 + window + span), out=buf[pad - (g0 - lo_i):])
         if acf_ms.size:
             noise_id.lag1_sweep(w, lo_i, g0, min(N, g0 + window), acf_ms, dmax, st, nxt, cnt)
         if ms.size and g0 < n_max:
@@ -417,7 +428,7 @@ def _long_sum(spool: PhaseSpool, c: int, m: int, window: int) -> float:
     N = len(spool)
     n = N - 2 * m
     acc = 0.0
-    b0, b1, b2 = np.empty(window), np.empty(window), np.empty(window)
+    b0, b1, b2 = (_aligned_buffer(window + _PAD)[_PAD:] for _ in range(3))
     for a in range(0, n, window):
         e = min(n, a + window)
         x0 = spool.read(c, a, e, out=b0)
