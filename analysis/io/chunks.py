@@ -1,0 +1,102 @@
+"""Recordings read a block of rows at a time (issue #23): the chunked reader interface.
+
+:func:`open_chunks` gives a :class:`Chunked`: calling it starts a new read of the file and
+yields :class:`~imunoise.analysis.types.Recording` blocks in order, each what the format's reader
+gives for those rows (SI units, the same checks of the file), so that the blocks joined are what
+:func:`imunoise.analysis.io.read` returns. What the bounded-memory analysis reads its input
+with, twice or more (sequential reads, never random ones).
+
+- Parquet: one row group per block (pyarrow writes at most 2^20 rows per group by default,
+  imunoise's writer 2^20 too): the reader's own row-group path, so plain chunks are read straight
+  from the file and others decoded by pyarrow, one group at a time.
+- ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block (a file whose
+  samples need a unit conversion is converted whole by the reader: give SI files).
+
+Other formats are not chunked yet (:func:`open_chunks` says so); run directories and CSV are
+next.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import numpy as np
+
+from imunoise.analysis.errors import InputError
+from imunoise.analysis.types import Recording
+
+#: formats :func:`open_chunks` reads in blocks
+CHUNKED = ("parquet", "npy")
+
+
+@dataclass
+class Chunked:
+    """A recording read in blocks: ``chunked()`` yields Recording blocks; ``channels``, ``rows``
+    (the total, known from the file's header) and ``format`` are known before any block."""
+
+    path: str
+    format: str
+    channels: tuple
+    rows: int
+    _blocks: Callable[[], Iterator[Recording]] = field(repr=False)
+
+    def __call__(self) -> Iterator[Recording]:
+        return self._blocks()
+
+    def samples(self) -> Callable[[], Iterator[np.ndarray]]:
+        """The rate samples alone, (n_i, channels) float64 blocks: the source
+        :func:`imunoise.analysis.deviation.stream.stream_oadev` takes."""
+        return lambda: (np.ascontiguousarray(b.data) for b in self())
+
+
+def open_chunks(path, format: str | None = None, *, rows: int = 1 << 20, **read_options) -> Chunked:
+    """Open ``path`` for reading in blocks (module docstring); ``rows`` bounds the blocks of the
+    formats that are not stored in blocks of their own (``.npy``). InputError for a format that
+    is not chunked."""
+    from imunoise.analysis import io
+
+    fmt = format or io.detect(path)
+    if fmt == "parquet":
+        return _parquet(path, read_options)
+    if fmt == "npy":
+        return _npy(path, int(rows), read_options)
+    raise InputError(path, f"reading {fmt} in blocks is not supported yet (the bounded-memory path reads "
+                           f"{', '.join(CHUNKED)}); convert it, e.g. imunoise simulate's writers or pandas' to_parquet")
+
+
+def _parquet(path, opts) -> Chunked:
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io import parquet
+
+    md = pq.ParquetFile(str(path)).metadata
+    groups = [g for g in range(md.num_row_groups) if md.row_group(g).num_rows]
+    if not groups:
+        raise InputError(path, "no samples (0 rows)")
+    # the channels (and the file's checks) from its first row group
+    chans = parquet.read(path, _row_groups=groups[:1], **opts).channels
+
+    def blocks():
+        for g in groups:
+            yield parquet.read(path, _row_groups=[g], **opts)
+
+    return Chunked(str(path), "parquet", tuple(chans), int(md.num_rows), blocks)
+
+
+def _npy(path, rows, opts) -> Chunked:
+    from imunoise.analysis.io import npy
+
+    rec = npy.read(path, mmap=True, **opts)
+    n = len(rec)
+
+    def blocks():
+        for a in range(0, n, rows):
+            b = min(n, a + rows)
+            yield Recording(np.array(rec.t[a:b]), np.array(rec.data[a:b], dtype=np.float64), rec.channels,
+                            None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
+
+    return Chunked(str(path), "npy", tuple(rec.channels), n, blocks)
+
+
+__all__ = ["open_chunks", "Chunked", "CHUNKED"]
