@@ -55,7 +55,8 @@ def rn_blocks(w, a, b, N, nb, offs, x0, P, R):
     return 0
 
 
-@njit(cache=True, nogil=True, aot=("float64[::1], float64, float64[::1], float64, float64[::1]",))
+@njit(cache=True, nogil=True, aot=("float64[::1], float64, float64[::1], float64, float64[::1]",
+                                   "float64[:], float64, float64[::1], float64, float64[::1]"))
 def integrate_carry(y, sh, hl, dt, x):
     """The batch engine's phase integration of one chunk (``_nb_phase._integrate_blocks``):
     x[r + 1] for the chunk's rows r, with the double-double running sum ``hl = [hi, lo]`` carried

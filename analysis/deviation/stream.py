@@ -23,8 +23,8 @@ What differs from the batch engine is only the order in which the sums of square
 terms (windows instead of thread chunks): deviations and intervals agree within about 1e-15
 relative, the term counts, the identified noise and the EDFs exactly
 (tests/deviation/test_stream.py). Memory: the input chunk, one window (default 2^22 points) plus
-the factors' span (at most 2^20 points), three windows for the long factors: about 100 MB,
-whatever the series' length. Disk: 8 bytes per sample and channel, in ``spool_dir`` (default the
+the factors' span (at most 2^20 points), three windows for the long factors, per thread (a
+channel per thread): about 80 MB a thread, whatever the series' length. Disk: 8 bytes per sample and channel, in ``spool_dir`` (default the
 system's temporary directory), removed at the end.
 """
 
@@ -155,18 +155,37 @@ def _first(source: Callable[[], Iterable[np.ndarray]]) -> tuple[int, bool, Itera
     raise ValueError("the input holds no samples")
 
 
+def _pool(k: int):
+    """Threads for the channels (the kernels release the GIL): the CPUs this process may use."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from imunoise.analysis.deviation.kernels import default_workers
+
+    return ThreadPoolExecutor(max(1, min(k, default_workers())))
+
+
 def _means(source, block):
     """(n, k, means, 1-D?): the batch engine's compensated means, from one read."""
     k, one_d, it = _first(source)
     parts = [[] for _ in range(k)]
     n = 0
-    for ch in _aligned(it, k, block):
-        for c in range(k):
-            hi, lo, bad = _nb_phase.chunk_sums1(np.ascontiguousarray(ch[:, c]), 0, ch.shape[0], 0.0)
-            if bad:
-                raise ValueError(f"data contains {int(bad)} NaN or infinite value(s); remove or split the record at them first")
-            parts[c] += [hi, lo]
-        n += ch.shape[0]
+    zero = np.zeros(k)
+    with _pool(k) as pool:
+        for ch in _aligned(it, k, block):
+            if k > 1 and ch.strides[0] != ch.itemsize:
+                # rows together (a C-ordered chunk): all channels from one read, the batch
+                # engine's row-chunk kernel (the same 64-sample blocks, so the same sums)
+                o = np.zeros((k, 3))
+                _nb_phase.chunk_sums(ch, 0, ch.shape[0], zero, o)
+                sums = [tuple(o[c]) for c in range(k)]
+            else:
+                sums = list(pool.map(lambda c: _nb_phase.chunk_sums1(ch[:, c], 0, ch.shape[0], 0.0), range(k)))
+            for c, (hi, lo, bad) in enumerate(sums):
+                if bad:
+                    raise ValueError(f"data contains {int(bad)} NaN or infinite value(s); remove or split the "
+                                     "record at them first")
+                parts[c] += [hi, lo]
+            n += ch.shape[0]
     if n < 3:
         raise ValueError(f"data too short: {n} freq samples, need at least 3 for a deviation")
     return n, k, np.array([math.fsum(p) / n for p in parts]), one_d
@@ -184,15 +203,19 @@ def _phase(source, k, means, rate, spool: PhaseSpool, block):
     spool.grow(1)
     dt = 1.0 / rate
     _, _, it = _first(source)
-    for ch in _aligned(it, k, block):
-        n = ch.shape[0]
+
+    def one(c, ch, n):
         x = np.empty(n + 1)
-        for c in range(k):
-            x[0] = last[c]
-            _nb_stream.integrate_carry(np.ascontiguousarray(ch[:, c]), float(means[c]), hl[c], dt, x)
-            spool.append(c, x[1:])
-            last[c] = x[n]
-        spool.grow(n)
+        x[0] = last[c]
+        _nb_stream.integrate_carry(ch[:, c], float(means[c]), hl[c], dt, x)
+        spool.append(c, x[1:])
+        last[c] = x[n]
+
+    with _pool(k) as pool:
+        for ch in _aligned(it, k, block):
+            n = ch.shape[0]
+            list(pool.map(lambda c: one(c, ch, n), range(k)))
+            spool.grow(n)
 
 
 def _b1_points(p: np.ndarray, m: int) -> float:
@@ -320,13 +343,20 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
     with PhaseSpool(k, spool_dir) as spool:
         prog(0.1, "phase")
         _phase(source, k, means, rate, spool, _PHASE_BLOCK)
-        for c in range(k):
-            prog(0.3 + 0.7 * c / k, f"channel {c + 1} of {k}")
+        done = [0]
+
+        def one(c):
             S, a_c = _channel(spool, c, m, nterms, window)
-            dev[:, c] = np.sqrt(S / (2.0 * nterms * tau**2))
-            alpha[:, c] = a_c
-            edf[:, c] = [edf_for("oadev", int(a), int(mm), N) for a, mm in zip(a_c, m)]
-            lo[:, c], hi[:, c] = chi2_interval(dev[:, c], edf[:, c], confidence)
+            done[0] += 1
+            prog(0.3 + 0.7 * done[0] / k, f"channel {done[0]} of {k}")
+            return S, a_c
+
+        with _pool(k) as pool:  # a channel per thread, each with its own windows
+            for c, (S, a_c) in enumerate(pool.map(one, range(k))):
+                dev[:, c] = np.sqrt(S / (2.0 * nterms * tau**2))
+                alpha[:, c] = a_c
+                edf[:, c] = [edf_for("oadev", int(a), int(mm), N) for a, mm in zip(a_c, m)]
+                lo[:, c], hi[:, c] = chi2_interval(dev[:, c], edf[:, c], confidence)
     prog(1.0, "done")
     nn = np.repeat(nterms[:, None], k, axis=1)
     mean = means
@@ -374,8 +404,8 @@ def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, windo
             x = w[g0 - lo_i:]
             _nb_diff.fused_small(x, ms, 2, 0, min(window, n_max - g0), part)
     S[small] = part
-    for j, mm in zip(np.flatnonzero(~small), ml):
-        S[j] = _long_sum(spool, c, int(mm), window)
+    if ml.size:
+        S[~small] = _long_sums(spool, c, ml)
     # the identification
     r1 = None
     if acf_ms.size:
@@ -423,18 +453,29 @@ def _from_b1(spool, c, m, n_terms, window) -> int:
     return noise_id._MU_TO_ALPHA[mu]
 
 
-def _long_sum(spool: PhaseSpool, c: int, m: int, window: int) -> float:
-    """sum_{i < N - 2m} ((x[i+2m] - x[i+m]) - (x[i+m] - x[i]))^2 from three windows side by side."""
+#: points per window of the long factors' sums (one window per distinct offset is held)
+LONG_WINDOW = 1 << 20
+
+
+def _long_sums(spool: PhaseSpool, c: int, ms: np.ndarray, window: int = LONG_WINDOW) -> np.ndarray:
+    """S(m) = sum_{i < N - 2m} ((x[i+2m] - x[i+m]) - (x[i+m] - x[i]))^2 for the long factors ms,
+    window by window of i: the windows at the distinct offsets 0, m, 2m (octave factors share
+    them: 2m is the next factor's m) are each read once and used by every factor that needs them."""
     N = len(spool)
-    n = N - 2 * m
-    acc = 0.0
-    b0, b1, b2 = (_aligned_buffer(window + _PAD)[_PAD:] for _ in range(3))
-    for a in range(0, n, window):
-        e = min(n, a + window)
-        x0 = spool.read(c, a, e, out=b0)
-        x1 = spool.read(c, a + m, e + m, out=b1)
-        x2 = spool.read(c, a + 2 * m, e + 2 * m, out=b2)
-        acc += _nb_stream.sq2_three(x0, x1, x2)
+    ms = [int(v) for v in ms]
+    offs = sorted({0, *ms, *(2 * m for m in ms)})
+    bufs = {o: _aligned_buffer(window + _PAD)[_PAD:] for o in offs}
+    acc = np.zeros(len(ms))
+    n_max = N - 2 * min(ms)
+    for a in range(0, n_max, window):
+        got = {}
+        for o in offs:
+            if a + o < N and any(a < N - 2 * m and o in (0, m, 2 * m) for m in ms):
+                got[o] = spool.read(c, a + o, min(N, a + o + window), out=bufs[o])
+        for j, m in enumerate(ms):
+            e = min(window, N - 2 * m - a)
+            if e > 0:
+                acc[j] += _nb_stream.sq2_three(got[0][:e], got[m][:e], got[2 * m][:e])
     return acc
 
 
