@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml setup.py
 # fresh `imunoise analyze` then starts no numba. Rebuilt when a kernel source changes; a failed
 # build says why and leaves numba's JIT to compile them, as without it.
 AOT_SRC := analysis/noise/_kernels.py analysis/deviation/_nb_phase.py analysis/deviation/_nb_diff.py \
-           analysis/deviation/_nb_mdev.py analysis/deviation/noise_id.py analysis/noise/_covkernel.py \
+           analysis/deviation/_nb_mdev.py analysis/deviation/noise_id.py analysis/deviation/_nb_stream.py analysis/noise/_covkernel.py \
            analysis/noise/_fitkernels.py analysis/io/_kernels.py analysis/noise/covariance.py analysis/_jit.py \
            analysis/_aot_build.py
 $(AOT_STAMP): $(STAMP) $(AOT_SRC)

@@ -33,6 +33,7 @@ KERNEL_MODULES = (
     "imunoise.analysis.deviation._nb_diff",
     "imunoise.analysis.deviation._nb_mdev",
     "imunoise.analysis.deviation.noise_id",
+    "imunoise.analysis.deviation._nb_stream",
     "imunoise.analysis.noise._covkernel",
     "imunoise.analysis.noise._fitkernels",
     "imunoise.analysis.io._kernels",

@@ -232,18 +232,24 @@ def test_a_kernel_built_ahead_of_time_keeps_its_own_fastmath():
     """numba.pycc compiles every export with one set of flags; the build gives each its own
     ``fastmath`` (the lag-1 ACF sweep vectorises its sums with ``reassoc``: 1.4-2.4x). Without
     it the raw sums differ from the JIT's in the last bits, which the analysis then hides (the
-    noise identification only rounds them), so they are compared here directly."""
+    noise identification only rounds them), so the sweep's state is compared here directly."""
     import numba
 
     from imunoise.analysis.deviation import noise_id
 
-    k = noise_id.lag1_acf_many
+    k = noise_id.lag1_sweep
     assert isinstance(k, _jit.Kernel) and k.targetoptions.get("fastmath")
     x = np.cumsum(np.random.default_rng(3).standard_normal(200_001))
     ms = np.array([1, 2, 4, 8, 16], dtype=np.int64)
-    aot = k.aot[tuple(map(_jit.value_key, (x, ms, 2)))](x, ms, 2)
-    assert np.array_equal(aot, k.jit(x, ms, 2))
-    strict = numba.njit(nogil=True)(k.py_func)(x, ms, 2)
+
+    def run(f):
+        st, nxt, cnt = noise_id.lag1_state(ms)
+        f(x, 0, 0, x.shape[0], ms, 2, st, nxt, cnt)
+        return st
+
+    aot = run(k.aot[tuple(map(_jit.value_key, (x, 0, 0, x.shape[0], ms, 2, *noise_id.lag1_state(ms))))])
+    assert np.array_equal(aot, run(k.jit))
+    strict = run(numba.njit(nogil=True)(k.py_func))
     assert not np.array_equal(aot, strict)  # the comparison above can tell the two apart
 
 
