@@ -11,8 +11,9 @@ keeps, per averaging factor m, the running sum of the squared second differences
 the terms that end in the samples pushed since the last one; a factor that becomes available as
 the run grows (one per doubling of the run) is summed once over the phase recorded so far. The
 refresh does one O(N) pass per channel, the noise identification (:mod:`.deviation.noise_id`, the
-lag-1 autocorrelations of all taus in one sweep), so its EDFs and intervals are those of the
-batch engine: at any moment :meth:`LiveOADEV.result` equals ``oadev(samples so far, rate,
+lag-1 autocorrelations of all taus in one sweep, read window by window from the phase store by
+:func:`imunoise.analysis.deviation.stream.identify_oadev`, so that no array of the run's size is
+allocated), so its EDFs and intervals are those of the batch engine: at any moment :meth:`LiveOADEV.result` equals ``oadev(samples so far, rate,
 "freq", "octave")`` (values within 1e-9 relative, alpha, n and EDF exactly; tests/test_live.py).
 
 The phase history the long taus need is held by a *phase store* the caller gives: anything with
@@ -36,11 +37,14 @@ from types import SimpleNamespace
 import numpy as np
 
 from imunoise.analysis.deviation.api import _n_terms, valid_factors
-from imunoise.analysis.deviation.confidence import confidence_stats
+from imunoise.analysis.deviation.confidence import chi2_interval, edf_for
 from imunoise.analysis.deviation.result import DeviationResult
+from imunoise.analysis.deviation.stream import Column, identify_oadev
 
 #: samples per slice of a sum over the stored phase (bounds the temporaries: 3 x 8 MiB)
 _SLICE = 1 << 20
+#: phase points per window of the noise identification (8 MiB)
+_ID_WINDOW = 1 << 20
 
 
 class MemoryPhase:
@@ -182,22 +186,39 @@ class LiveOADEV:
         dev, lo, hi, edf = (np.empty(shape) for _ in range(4))
         alpha = np.empty(shape, dtype=np.int64)
         ybar = self.mean()
-        xid = np.empty(N)  # one buffer for every channel's detrended phase
         for c in range(k):
             S = np.array([self._sums[int(v)][c] for v in m])
             dev[:, c] = np.sqrt(S / (2.0 * m.astype(float) ** 2 * n) * self.rate**2)
-            # the batch engine's phase: the same with the whole-series mean removed (in slices:
-            # no ramp array the size of the run)
+            # the noise identification reads the batch engine's phase, the stored one with the
+            # whole-series mean removed, window by window (stream.identify_oadev): nothing of the
+            # run's size is allocated, a day at 1 kHz included
             slope = (ybar[c] - self._y_ref[c]) / self.rate
-            x = self.store.column(c)
-            for a in range(0, N, _SLICE):
-                b = min(N, a + _SLICE)
-                np.multiply(np.arange(a, b, dtype=float), -slope, out=xid[a:b])
-                xid[a:b] += x[a:b]
-            lo[:, c], hi[:, c], edf[:, c], alpha[:, c] = confidence_stats("oadev", xid, m, dev[:, c], n, confidence)
-        del xid
+            alpha[:, c] = identify_oadev(Column(N, _detrended(self.store.column(c), slope)), m, n, window=_ID_WINDOW)
+            edf[:, c] = [edf_for("oadev", int(a), int(mm), N) for a, mm in zip(alpha[:, c], m)]
+            lo[:, c], hi[:, c] = chi2_interval(dev[:, c], edf[:, c], confidence)
         nn = np.repeat(n[:, None], k, axis=1)
         return DeviationResult("oadev", tau, m, dev, lo, hi, edf, nn, alpha, confidence, ybar)
+
+
+def _detrended(x: np.ndarray, slope: float):
+    """read(a, b, out) of ``x[i] - slope i``: the same operations, element by element, as the
+    batch engine's phase of the whole series (module docstring)."""
+    N = x.shape[0]
+    base = [np.zeros(0)]  # 0, 1, 2, ... as floats, grown to the longest read
+
+    def read(a, b, out=None):
+        a, b = max(0, int(a)), min(N, int(b))
+        n = b - a
+        out = np.empty(n) if out is None else out[:n]
+        if base[0].shape[0] < n:  # (with room for the windows' few points of overlap)
+            base[0] = None
+            base[0] = np.arange(n + 64, dtype=float)
+        np.add(base[0][:n], a, out=out)  # the indices a .. b - 1, exact, without a temporary
+        out *= -slope
+        out += x[a:b]
+        return out
+
+    return read
 
 
 def _kahan(s: float, comp: float, v: float) -> tuple[float, float]:

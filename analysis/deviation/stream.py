@@ -103,6 +103,10 @@ class PhaseSpool:
     def point(self, c: int, i: int) -> float:
         return float(self.read(c, i, i + 1)[0])
 
+    def column(self, c: int) -> "Column":
+        """Channel c as a :class:`Column` (what the identification reads)."""
+        return Column(self.n, lambda a, b, out=None: self.read(c, a, b, out))
+
     def close(self) -> None:
         for fd in self._fds:
             try:
@@ -117,6 +121,21 @@ class PhaseSpool:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class Column:
+    """One channel's phase as the chunked identification reads it: ``n`` points,
+    ``read(a, b, out=None)`` giving points a <= i < b (into ``out`` when given, clipped to n)."""
+
+    def __init__(self, n: int, read):
+        self.n = int(n)
+        self.read = read
+
+    def __len__(self) -> int:
+        return self.n
+
+    def point(self, i: int) -> float:
+        return float(self.read(i, i + 1)[0])
 
 
 def _aligned(chunks: Iterable[np.ndarray], k: int, block: int) -> Iterator[np.ndarray]:
@@ -242,26 +261,27 @@ def _b1_points(p: np.ndarray, m: int) -> float:
     return float("nan") if avar <= 0.0 else svar / avar
 
 
-def _rn(spool: PhaseSpool, c: int, m: int, window: int) -> float:
+def _rn(col: Column, m: int, window: int) -> float:
     """:func:`noise_id.rn_ratio` at factor m from the spool: its block sums in one sequential
     pass, its strided terms point by point (few: the B1 regime leaves fewer than 30 averages)."""
-    N = len(spool)
+    N = len(col)
     if N < 3 * m + 1:
         return float("nan")
     b = m // 64
     if b < 2:  # m < 128: the series is short (N < 30 m), read it whole
-        return float(noise_id.rn_ratio(spool.read(c, 0, N), m))
+        return float(noise_id.rn_ratio(np.ascontiguousarray(col.read(0, N)), m))
     r = m % b
     mb = m // b
     nb = N // b
     offs = (r, (2 * r) % b, (3 * r) % b)
-    x0 = spool.point(c, 0)
+    x0 = col.point(0)
     P = np.zeros(nb + 1)
     R = np.zeros((3, nb + 1))
     step = max(1, window // b) * b
     offs_a = np.array(offs, dtype=np.int64)
+    buf = np.empty(step)
     for a in range(0, nb * b + 1, step):  # windows of whole blocks; a block never straddles two
-        w = spool.read(c, a, a + step)
+        w = col.read(a, a + step, out=buf)
         _nb_stream.rn_blocks(w, a, b, N, nb, offs_a, x0, P, R)
     for k in range(1, nb + 1):
         P[k] += P[k - 1]
@@ -284,7 +304,7 @@ def _rn(spool: PhaseSpool, c: int, m: int, window: int) -> float:
     na = 0
     j = 0
     while j + 2 * m < N:
-        x_j, x_m, x_2m = spool.point(c, j), spool.point(c, j + m), spool.point(c, j + 2 * m)
+        x_j, x_m, x_2m = col.point(j), col.point(j + m), col.point(j + 2 * m)
         d = x_2m - 2.0 * x_m + x_j
         sa += d * d
         na += 1
@@ -366,62 +386,83 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
     return DeviationResult("oadev", tau, m, dev, lo, hi, edf, nn, alpha, confidence, mean)
 
 
-def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, window: int):
-    """(S_m sums of squares, identified alpha) of channel c, from sequential windows."""
-    N = len(spool)
-    small = 2 * m <= _FUSE_SPAN
-    ms, ml = np.ascontiguousarray(m[small]), m[~small]
-    S = np.zeros(m.size)
-    # the noise identification of identify_many: which factors, and by which estimator
+def _plan(N: int, m: np.ndarray):
+    """Which factors identify_many identifies, and by which estimator: (own, the factors of the
+    lag-1 sweep, identify_many's fallback factor when no factor of the call has enough averages)."""
     kind = "oadev"
     averages = (N - 1) // np.maximum(m, 1)
     own = averages >= noise_id.ID_MIN_AVERAGES[kind]
     acf = own & (averages >= noise_id.ACF_MIN_AVERAGES)
-    extra = None  # identify_many's fallback factor when no factor of the call has enough averages
+    extra = None
     if not own.any():
         m_cut = (N - 1) // noise_id.ID_MIN_AVERAGES[kind]
         extra = m_cut if m_cut >= 1 else None
     acf_ms = list(m[acf])
     if extra is not None and (N - 1) // extra >= noise_id.ACF_MIN_AVERAGES:
         acf_ms.append(extra)
-    acf_ms = np.ascontiguousarray(acf_ms, dtype=np.int64)
-    dmax = 2
+    return own, np.ascontiguousarray(acf_ms, dtype=np.int64), extra
+
+
+def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, window: int):
+    """(S_m sums of squares, identified alpha) of channel c, from sequential windows."""
+    col = spool.column(c)
+    N = len(col)
+    small = 2 * m <= _FUSE_SPAN
+    ms, ml = np.ascontiguousarray(m[small]), m[~small]
+    S = np.zeros(m.size)
+    own, acf_ms, extra = _plan(N, m)
     st, nxt, cnt = noise_id.lag1_state(acf_ms)
-    pad = _PAD
     span = 2 * int(ms[-1]) if ms.size else 0
     n_max = N - 2 * int(ms[0]) if ms.size else 0
     part = np.zeros(ms.size)
-    buf = _aligned_buffer(pad + window + span)
-    for g0 in range(0, N, window):
-        lo_i = max(0, g0 - pad)
-        # point g0 lands at buf[pad], 64-byte aligned as the batch engine's phase buffer is: the
-        # vectorised kernels then split their loops alike (with reassociation allowed, where a
-        # loop's vector body starts changes the last bits of the sums)
-        w = spool.read(c, lo_i, min(N, g0 + window + span), out=buf[pad - (g0 - lo_i):])
+    for g0, lo_i, w in _windows(col, window, span):
         if acf_ms.size:
-            noise_id.lag1_sweep(w, lo_i, g0, min(N, g0 + window), acf_ms, dmax, st, nxt, cnt)
+            noise_id.lag1_sweep(w, lo_i, g0, min(N, g0 + window), acf_ms, _DMAX, st, nxt, cnt)
         if ms.size and g0 < n_max:
             x = w[g0 - lo_i:]
             _nb_diff.fused_small(x, ms, 2, 0, min(window, n_max - g0), part)
     S[small] = part
     if ml.size:
-        S[~small] = _long_sums(spool, c, ml)
-    # the identification
+        S[~small] = _long_sums(col, ml)
+    return S, _identify(col, m, nterms, own, acf_ms, extra, st, cnt, window)
+
+
+_DMAX = 2  # the Allan family's most differences (noise_id)
+
+
+def _windows(col: Column, window: int, span: int):
+    """(g0, index of w[0], w) for the windows of ``window`` points from g0, each with the _PAD
+    points before it and ``span`` after; point g0 lands at a 64-byte boundary, as in the batch
+    engine's phase buffer, so that the vectorised kernels split their loops alike (with
+    reassociation allowed, where a loop's vector body starts changes the last bits of a sum)."""
+    N = len(col)
+    buf = _aligned_buffer(_PAD + min(window, N) + span)
+    for g0 in range(0, N, window):
+        lo_i = max(0, g0 - _PAD)
+        w = col.read(lo_i, min(N, g0 + window + span), out=buf[_PAD - (g0 - lo_i):])
+        yield g0, lo_i, w
+
+
+def _identify(col, m, nterms, own, acf_ms, extra, st, cnt, window) -> np.ndarray:
+    """identify_many's alphas from the finished lag-1 sweep and, where fewer than 30 averages
+    remain, B1 (and R(n)) read from the column."""
+    kind = "oadev"
+    N = len(col)
     r1 = None
     if acf_ms.size:
-        idx = noise_id.lag1_tail_index(acf_ms, cnt, dmax)
+        idx = noise_id.lag1_tail_index(acf_ms, cnt, _DMAX)
         tails = np.zeros((acf_ms.size, 5))
         for i in range(idx.shape[0]):
             for j in range(idx.shape[1]):
                 if idx[i, j] >= 0:
-                    tails[i, j] = spool.point(c, int(idx[i, j]))
-        r1 = noise_id.lag1_finish(acf_ms, dmax, st, cnt, tails)
+                    tails[i, j] = col.point(int(idx[i, j]))
+        r1 = noise_id.lag1_finish(acf_ms, _DMAX, st, cnt, tails)
     r1_of = {int(mm): r1[i] for i, mm in enumerate(acf_ms)} if r1 is not None else {}
 
     def identify(mm: int, n_terms: int) -> int:
         if (N - 1) // mm >= noise_id.ACF_MIN_AVERAGES:
             return noise_id._from_acf(kind, r1_of[mm])
-        return _from_b1(spool, c, mm, n_terms, window)
+        return _from_b1(col, mm, n_terms, window)
 
     out = np.zeros(m.size, dtype=np.int64)
     for i in np.flatnonzero(own):
@@ -432,21 +473,37 @@ def _channel(spool: PhaseSpool, c: int, m: np.ndarray, nterms: np.ndarray, windo
         else:
             last = identify(extra, noise_id._terms(kind, N, extra)) if extra is not None else 0
         out[~own] = last
-    return S, out
+    return out
 
 
-def _from_b1(spool, c, m, n_terms, window) -> int:
-    """noise_id._from_b1 for the overlapping ADEV, from the spool."""
-    N = len(spool)
+def identify_oadev(col: Column, m: np.ndarray, nterms: np.ndarray, *, window: int = WINDOW) -> np.ndarray:
+    """The noise (alpha) :func:`noise_id.identify_many` identifies for the overlapping ADEV at
+    factors ``m`` (``nterms`` their term counts), from a phase :class:`Column` read in windows:
+    memory of one window whatever the series' length. What a growing run's refresh uses, whose
+    phase is in a file (``imunoise.analysis.live``)."""
+    m = np.asarray(m, dtype=np.int64)
+    window = max(_LAG1_BLOCK, int(window) // _LAG1_BLOCK * _LAG1_BLOCK)
+    N = len(col)
+    own, acf_ms, extra = _plan(N, m)
+    st, nxt, cnt = noise_id.lag1_state(acf_ms)
+    if acf_ms.size:
+        for g0, lo_i, w in _windows(col, window, 0):
+            noise_id.lag1_sweep(w, lo_i, g0, min(N, g0 + window), acf_ms, _DMAX, st, nxt, cnt)
+    return _identify(col, m, np.asarray(nterms, dtype=np.int64), own, acf_ms, extra, st, cnt, window)
+
+
+def _from_b1(col: Column, m, n_terms, window) -> int:
+    """noise_id._from_b1 for the overlapping ADEV, from a phase column."""
+    N = len(col)
     nav = (N - 1) // m
-    p = np.array([spool.point(c, i * m) for i in range(nav + 1)])
+    p = np.array([col.point(i * m) for i in range(nav + 1)])
     b1 = _b1_points(p, m)
     nb = int(n_terms)
     if not np.isfinite(b1) or nb < 2:
         return 0
     mu = noise_id.b1_mu(b1, nb)
     if mu == -2:
-        rn = _rn(spool, c, m, window)
+        rn = _rn(col, m, window)
         if np.isfinite(rn):
             return 2 if rn < noise_id.rn_boundary(m) else 1
         return 2
@@ -457,11 +514,11 @@ def _from_b1(spool, c, m, n_terms, window) -> int:
 LONG_WINDOW = 1 << 20
 
 
-def _long_sums(spool: PhaseSpool, c: int, ms: np.ndarray, window: int = LONG_WINDOW) -> np.ndarray:
+def _long_sums(col: Column, ms: np.ndarray, window: int = LONG_WINDOW) -> np.ndarray:
     """S(m) = sum_{i < N - 2m} ((x[i+2m] - x[i+m]) - (x[i+m] - x[i]))^2 for the long factors ms,
     window by window of i: the windows at the distinct offsets 0, m, 2m (octave factors share
     them: 2m is the next factor's m) are each read once and used by every factor that needs them."""
-    N = len(spool)
+    N = len(col)
     ms = [int(v) for v in ms]
     offs = sorted({0, *ms, *(2 * m for m in ms)})
     bufs = {o: _aligned_buffer(window + _PAD)[_PAD:] for o in offs}
@@ -471,7 +528,7 @@ def _long_sums(spool: PhaseSpool, c: int, ms: np.ndarray, window: int = LONG_WIN
         got = {}
         for o in offs:
             if a + o < N and any(a < N - 2 * m and o in (0, m, 2 * m) for m in ms):
-                got[o] = spool.read(c, a + o, min(N, a + o + window), out=bufs[o])
+                got[o] = col.read(a + o, min(N, a + o + window), out=bufs[o])
         for j, m in enumerate(ms):
             e = min(window, N - 2 * m - a)
             if e > 0:
@@ -479,4 +536,4 @@ def _long_sums(spool: PhaseSpool, c: int, ms: np.ndarray, window: int = LONG_WIN
     return acc
 
 
-__all__ = ["stream_oadev", "PhaseSpool", "WINDOW"]
+__all__ = ["stream_oadev", "identify_oadev", "PhaseSpool", "Column", "WINDOW"]

@@ -81,3 +81,22 @@ def test_bad_input():
         live.result()
     with pytest.raises(ValueError, match="rate"):
         LiveOADEV(0.0, ["gx"])
+
+
+def test_a_refresh_allocates_nothing_of_the_runs_size():
+    """The noise identification reads the stored phase window by window (stream.identify_oadev):
+    a refresh of 8e6 samples a channel (64 MB of phase each) allocates a window and its indices
+    (8 MiB each), not a detrended copy of the phase; its alphas are still the batch engine's."""
+    import tracemalloc
+
+    rate = 200.0
+    y = _signal(3, 8_000_000, rate)[:, :2]
+    live = LiveOADEV(rate, ["gx", "az"])
+    live.push(y)
+    live.result()  # kernels compiled, caches warm
+    tracemalloc.start()
+    r = live.result()
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 20e6, peak  # two 8 MiB buffers and small arrays; the phase is 64 MB a channel
+    np.testing.assert_array_equal(r.alpha, oadev(y, rate, "freq", "octave").alpha)
