@@ -341,3 +341,32 @@ def test_thermal_html_report(tmp_path):
     assert "Temperature-compensated whole run" in page and "compensated-gx" in page
     assert page.count("<tr><td>1</td>") + page.count("<tr><td>1 (") >= 2  # the per-segment table of each channel
     assert len(d["profile"]["t_s"]) <= 2000 and d["profile"]["temp_c"][0] == pytest.approx(-20.0, abs=0.5)
+
+
+def test_by_temperature_applies_the_calibration_first(tmp_path):
+    """analyze_path(..., calibration=CAL, by_temperature=...) corrects the samples before the
+    segments are analysed, as a whole-run analysis does: a calibration whose only term is a gyro
+    bias b shifts every segment's gx bias by -b and says it was applied."""
+    from imunoise.analysis import io
+    from imunoise.analysis import calibration as cal
+    from imunoise.analysis.pipeline import analyze_path
+    from imunoise.analysis.thermal import options_from
+
+    rec = chamber(1, plateau_s=1500.0, ramp_s=300.0, steps=(0.0, 40.0, 80.0))
+    six = Recording(rec.t, np.column_stack([rec.data, np.zeros((len(rec), 3)), np.full((len(rec), 1), 9.8)]),
+                    ("gx", "gy", "gz", "ax", "ay", "az"), rec.temp)
+    six.data[:, 3:5] += 1e-3 * np.random.default_rng(2).standard_normal((len(rec), 2))
+    six.data[:, 5] += 1e-3 * np.random.default_rng(3).standard_normal(len(rec))
+    p = tmp_path / "c.parquet"
+    io.write(six, p)
+    doc = cal.identity()
+    doc["gyro"]["bias"] = [2e-3, 0.0, 0.0]
+    calp = tmp_path / "cal.json"
+    cal.save(doc, calp)
+    opts = options_from(bins="plateaus", min_plateau_s=900, settle_s=120)
+    plain = analyze_path(p, by_temperature=opts)
+    corrected = analyze_path(p, calibration=calp, by_temperature=opts)
+    assert corrected["calibration"] == str(calp)
+    for a, b in zip(plain["segments"], corrected["segments"]):
+        assert b["channels"]["gx"]["mean"]["value"] == pytest.approx(a["channels"]["gx"]["mean"]["value"] - 2e-3, abs=1e-12)
+        assert b["channels"]["gy"]["mean"]["value"] == pytest.approx(a["channels"]["gy"]["mean"]["value"], abs=1e-15)
