@@ -238,14 +238,21 @@ def segment(t, temp, *, method: str = "auto", tolerance_c: float = 0.5, min_dura
 
 
 def options_from(bins="auto", tolerance_c: float = 0.5, min_plateau_s: float = 1200.0, settle_s: float = 300.0,
-                 bias_degree: int | None = None, compensate: bool = True) -> dict:
+                 bias_degree: int | None = None, compensate: bool = True, bin_width_c: float | None = None) -> dict:
     """The keyword options of :func:`analyze_by_temperature` from the segmentation options as the
-    command line (``--bins``, ``--tolerance``, ...) and the service (``bins``, ``tolerance_c``, ...)
-    give them: ``bins`` is ``"auto"``, ``"plateaus"`` or a bin width in degC. ValueError (one line
-    naming the option) for a bad value."""
+    command line (``--bins``, ``--bin-width``, ``--tolerance``, ...) and the service (``bins``,
+    ``bin_width_c``, ``tolerance_c``, ...) give them: ``bins`` is ``"auto"``, ``"plateaus"`` or a
+    bin width in degC; ``bin_width_c`` the width of a ramp's bins whichever way they are chosen (a
+    number in ``bins`` and another here contradict). ValueError (one line naming the option) for
+    a bad value."""
     b = str(bins).strip().lower() if isinstance(bins, str) else bins
     opts = {"tolerance_c": float(tolerance_c), "min_duration_s": float(min_plateau_s), "settle_s": float(settle_s),
             "compensate": bool(compensate), "bias_degree": bias_degree}
+    if bin_width_c is not None:
+        w = float(bin_width_c)
+        if not (w > 0 and math.isfinite(w)):
+            raise ValueError(f"bin_width {bin_width_c!r}: the bin width must be a positive number of degC")
+        opts["bin_width_c"] = w
     if b in ("auto", "plateaus"):
         opts["method"] = b
     else:
@@ -255,6 +262,8 @@ def options_from(bins="auto", tolerance_c: float = 0.5, min_plateau_s: float = 1
             raise ValueError(f"bins {bins!r}: expected auto, plateaus or a bin width in degC") from None
         if not (w > 0 and math.isfinite(w)):
             raise ValueError(f"bins {bins!r}: the bin width must be a positive number of degC")
+        if bin_width_c is not None and float(bin_width_c) != w:
+            raise ValueError(f"bins {bins!r}: bins of {w:g} degC and a bin width of {float(bin_width_c):g} degC; give one")
         opts.update(method="bins", bin_width_c=w)
     for name, v in (("tolerance", opts["tolerance_c"]), ("min_plateau", opts["min_duration_s"])):
         if not (v > 0 and math.isfinite(v)):

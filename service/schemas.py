@@ -236,6 +236,7 @@ ANALYSIS_OPTIONS: dict[str, str] = {
     # those of imunoise.analysis.thermal.options_from
     "by_temperature": "true or false",
     "bins": "auto, plateaus or a bin width in degC (> 0)",
+    "bin_width_c": "a number of degC > 0",
     "tolerance_c": "a number of degC > 0",
     "min_plateau_s": "a number of s > 0",
     "settle_s": "a number of s >= 0",
@@ -243,7 +244,7 @@ ANALYSIS_OPTIONS: dict[str, str] = {
     "compensate": "true or false",
 }
 #: the options that apply only with by_temperature true
-THERMAL_OPTIONS = ("bins", "tolerance_c", "min_plateau_s", "settle_s", "bias_degree", "compensate")
+THERMAL_OPTIONS = ("bins", "bin_width_c", "tolerance_c", "min_plateau_s", "settle_s", "bias_degree", "compensate")
 _OPTION_KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 
 
@@ -256,7 +257,7 @@ def _option_ok(k: str, v: Any) -> bool:
         return isinstance(v, bool)
     if k == "bins":
         return v in ("auto", "plateaus") or (_is_num(v) and v > 0)
-    if k in ("tolerance_c", "min_plateau_s"):
+    if k in ("tolerance_c", "min_plateau_s", "bin_width_c"):
         return _is_num(v) and v > 0
     if k == "settle_s":
         return _is_num(v) and v >= 0
@@ -322,6 +323,8 @@ OPTIONS_SCHEMA: dict[str, Any] = {
                                                              "plateaus of a step profile or bins of a ramp)."},
         "bins": {"anyOf": [{"enum": ["auto", "plateaus"]}, _POSITIVE],
                  "description": "auto (default), plateaus, or the width of a ramp's bins in degC."},
+        "bin_width_c": {**_POSITIVE, "description": "The width of a ramp's bins, degC (default 5), however the "
+                                                    "bins are chosen."},
         "tolerance_c": {**_POSITIVE, "description": "A plateau stays within +- this, degC (default 0.5)."},
         "min_plateau_s": {**_POSITIVE, "description": "The shortest plateau kept, s (default 1200)."},
         "settle_s": {"type": "number", "minimum": 0, "description": "Dropped at each plateau's start, s (default 300)."},

@@ -57,6 +57,8 @@ def register(sub) -> None:
     t.add_argument("--bins", default="auto", metavar="auto|plateaus|WIDTH",
                    help="segmentation: auto (default: plateaus of a step profile, else ramp bins, the reason "
                         "stated), plateaus, or ramp bins of WIDTH degC")
+    t.add_argument("--bin-width", type=finite_float, default=None, metavar="C",
+                   help="width of a ramp's bins, degC (5), whether auto chooses bins or --bins asks for them")
     t.add_argument("--tolerance", type=finite_float, default=0.5, metavar="C", help="a plateau stays within +-C degC (0.5)")
     t.add_argument("--min-plateau", type=finite_float, default=1200.0, metavar="S", help="shortest plateau kept, s (1200)")
     t.add_argument("--settle", type=finite_float, default=300.0, metavar="S",
@@ -75,10 +77,11 @@ def _thermal_options(args) -> dict | None:
 
     try:
         return options_from(args.bins, args.tolerance, args.min_plateau, args.settle, args.bias_degree,
-                            not args.no_compensate)
+                            not args.no_compensate, args.bin_width)
     except ValueError as e:
         msg = str(e)
-        for name, flag in (("bins", "--bins"), ("tolerance", "--tolerance"), ("min_plateau", "--min-plateau"),
+        for name, flag in (("bins", "--bins"), ("bin_width", "--bin-width"), ("tolerance", "--tolerance"),
+                           ("min_plateau", "--min-plateau"),
                            ("settle", "--settle"), ("bias_degree", "--bias-degree")):
             if msg.startswith(name + " "):
                 msg = flag + msg[len(name):]

@@ -370,3 +370,26 @@ def test_by_temperature_applies_the_calibration_first(tmp_path):
     for a, b in zip(plain["segments"], corrected["segments"]):
         assert b["channels"]["gx"]["mean"]["value"] == pytest.approx(a["channels"]["gx"]["mean"]["value"] - 2e-3, abs=1e-12)
         assert b["channels"]["gy"]["mean"]["value"] == pytest.approx(a["channels"]["gy"]["mean"]["value"], abs=1e-15)
+
+
+def test_bin_width_sets_the_ramps_bins_however_they_are_chosen(tmp_path):
+    """--bin-width (the service's bin_width_c): the width of a ramp's bins when auto chooses bins,
+    as when --bins asks for them; a different width in --bins contradicts it (one line)."""
+    from imunoise.analysis.thermal import options_from
+    from tests.service.conftest import BIN
+
+    rate = 10.0
+    t = np.arange(int(6 * 3600 * rate)) / rate
+    temp = 10.0 + 40.0 * t / t[-1]
+    rec = Recording(t, 1e-3 * np.random.default_rng(1).standard_normal((len(t), 1)), ("gx",), temp, source="ramp")
+    d = analyze_by_temperature(rec, **options_from(bin_width_c=10.0, compensate=False))
+    assert d["segmentation"]["method"] == "bins" and d["segmentation"]["bin_width_c"] == 10.0
+    assert len(d["segments"]) == 4
+    with pytest.raises(ValueError, match="give one"):
+        options_from(bins=5, bin_width_c=3)
+    path = tmp_path / "r.csv"
+    from imunoise.analysis import io
+    io.write(rec, path, "csv")
+    p = subprocess.run([str(BIN), "analyze", str(path), "--by-temperature", "--bins", "5", "--bin-width", "3"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "--bins" in p.stderr and "give one" in p.stderr and p.stderr.count("\n") == 1, p.stderr

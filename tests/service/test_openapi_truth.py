@@ -257,6 +257,7 @@ def test_a_server_with_auth_all_declares_the_token_on_reads(tmp_path):
     {"by_temperature": True, "bias_degree": 2.5},
     {"by_temperature": True, "bias_degree": 6}, {"by_temperature": True, "bias_degree": True},
     {"by_temperature": True, "compensate": False}, {"compensate": False}, {"by_temperature": True, "compensate": 0},
+    {"by_temperature": True, "bin_width_c": 2}, {"bin_width_c": 2}, {"by_temperature": True, "bin_width_c": -1},
 ])
 def test_the_options_schema_agrees_with_the_check_on_thermal_options(options):
     """The segmentation options need by_temperature true, in the schema (dependentSchemas) as in the check."""
