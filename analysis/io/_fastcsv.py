@@ -61,6 +61,47 @@ def read_numeric(path, names: list[str], groups: list[Group], *, skip_lines: int
         Text in a number, a wrong number of fields (with the line number and column), or a file
         Arrow cannot parse.
     """
+    out, n = None, 0
+    est = 0
+    for a, b, start, size, bpl, table, fill in _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
+        k = table.num_rows
+        if out is None:  # size the outputs from the first piece's bytes per line; grow if short
+            est = int((size - start) / bpl * 1.02) + 16
+            out = {g.key: np.empty((est, len(g.columns)), dtype=g.dtype, order="F") for g in groups}
+        if n + k > est:
+            est = max(int((n + k) * 1.25), n + k)
+            out = {key: _grow(arr, est) for key, arr in out.items()}
+        fill(table, out, n)
+        del table
+        n += k
+        if progress is not None:
+            progress(b / size, f"reading {path}")
+    if out is None:
+        return _empty(groups)
+    res = {}
+    for g in groups:
+        arr = out[g.key][:n]
+        res[g.key] = arr[:, 0] if g.flat else arr
+    return res
+
+
+def iter_numeric(path, names: list[str], groups: list[Group], *, skip_lines: int, delimiter: str = ",",
+                 piece_bytes: int | None = None):
+    """:func:`read_numeric` a piece of the file at a time: yields ``key -> ndarray`` per piece
+    (each group's columns, 2-D, or 1-D for ``flat`` groups), the pieces :func:`read_numeric`
+    parses, so that joined they are its arrays. For reading files larger than memory."""
+    for _a, _b, _start, _size, _bpl, table, fill in _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
+        k = table.num_rows
+        arrays = {g.key: np.empty((k, len(g.columns)), dtype=g.dtype, order="F") for g in groups}
+        fill(table, arrays, 0)
+        del table
+        yield {g.key: (arrays[g.key][:, 0] if g.flat else arrays[g.key]) for g in groups}
+
+
+def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
+    """Parse the file piece by piece: yields (a, b, the data's first byte, the file's size, bytes
+    per line of the first piece, the piece's Arrow table, fill(table, dest, pos) copying its columns into the arrays
+    ``dest[key]`` from row pos) for the byte ranges [a, b) of whole lines."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -81,7 +122,7 @@ def read_numeric(path, names: list[str], groups: list[Group], *, skip_lines: int
     with open(path, "rb") as f:
         size = f.seek(0, 2)
         if size == 0:
-            return _empty(groups)
+            return
         mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
     amm = pa.memory_map(str(path), "r")
     try:
@@ -89,50 +130,39 @@ def read_numeric(path, names: list[str], groups: list[Group], *, skip_lines: int
         for _ in range(skip_lines):
             j = mm.find(b"\n", start)
             if j < 0:
-                return _empty(groups)
+                return
             start = j + 1
         if start >= size or not mm[start:min(size, start + 65536)].strip() and not _has_data(mm, start, size):
-            return _empty(groups)
-        # size the outputs from the first piece's bytes per line; grow if the estimate is short
+            return
         first_end = _cut(mm, start, piece_bytes, size)
-        first_lines = max(mm[start:first_end].count(b"\n"), 1)
-        est = int((size - start) / ((first_end - start) / first_lines) * 1.02) + 16
-        out = {g.key: np.empty((est, len(g.columns)), dtype=g.dtype, order="F") for g in groups}
-        n = 0
+        bpl = (first_end - start) / max(mm[start:first_end].count(b"\n"), 1)
         a = start
         while a < size:
             b = _cut(mm, a, piece_bytes, size)
             table, err = _parse(amm, a, b, read_opts, parse_opts, conv_opts, pool)
             if err is not None:
                 raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) from None
-            k = table.num_rows
-            if n + k > est:
-                est = max(int((n + k) * 1.25), n + k)
-                out = {key: _grow(arr, est) for key, arr in out.items()}
-            for g in groups:
-                arr = out[g.key]
-                for j, c in enumerate(g.columns):
-                    pos = n
-                    for chunk in table.column(c).chunks:
-                        m = len(chunk)
-                        if g.dtype == "i8" and chunk.null_count:
-                            raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter,
-                                            ValueError("empty field in an integer column"))
-                        arr[pos:pos + m, j] = chunk.to_numpy(zero_copy_only=False)
-                        pos += m
-            del table
-            n += k
+
+            def fill(table, dest, pos0, a=a, b=b):
+                """Copy the piece's columns into ``dest[key][pos0:pos0 + rows]``."""
+                for g in groups:
+                    arr = dest[g.key]
+                    for j, c in enumerate(g.columns):
+                        pos = pos0
+                        for chunk in table.column(c).chunks:
+                            m = len(chunk)
+                            if g.dtype == "i8" and chunk.null_count:
+                                raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter,
+                                                ValueError("empty field in an integer column"))
+                            arr[pos:pos + m, j] = chunk.to_numpy(zero_copy_only=False)
+                            pos += m
+
+            yield a, b, start, size, bpl, table, fill
+            del table  # before the next piece is parsed: one piece's table alive at a time
             a = b
-            if progress is not None:
-                progress(a / size, f"reading {path}")
     finally:
         mm.close()
         amm.close()
-    res = {}
-    for g in groups:
-        arr = out[g.key][:n]
-        res[g.key] = arr[:, 0] if g.flat else arr
-    return res
 
 
 def _parse(amm, a, b, read_opts, parse_opts, conv_opts, pool):

@@ -11,9 +11,10 @@ with, twice or more (sequential reads, never random ones).
   from the file and others decoded by pyarrow, one group at a time.
 - ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block (a file whose
   samples need a unit conversion is converted whole by the reader: give SI files).
+- imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, 128 MiB of text each),
+  the time checked across pieces with the file's line numbers.
 
-Other formats are not chunked yet (:func:`open_chunks` says so); run directories and CSV are
-next.
+Other formats are not chunked yet (:func:`open_chunks` says so); run directories are next.
 """
 
 from __future__ import annotations
@@ -27,13 +28,14 @@ from imunoise.analysis.errors import InputError
 from imunoise.analysis.types import Recording
 
 #: formats :func:`open_chunks` reads in blocks
-CHUNKED = ("parquet", "npy")
+CHUNKED = ("parquet", "npy", "csv")
 
 
 @dataclass
 class Chunked:
     """A recording read in blocks: ``chunked()`` yields Recording blocks; ``channels``, ``rows``
-    (the total, known from the file's header) and ``format`` are known before any block."""
+    (the total where the file's header says it, -1 for text) and ``format`` are known before any
+    block."""
 
     path: str
     format: str
@@ -61,6 +63,8 @@ def open_chunks(path, format: str | None = None, *, rows: int = 1 << 20, **read_
         return _parquet(path, read_options)
     if fmt == "npy":
         return _npy(path, int(rows), read_options)
+    if fmt == "csv":
+        return _csv(path, read_options)
     raise InputError(path, f"reading {fmt} in blocks is not supported yet (the bounded-memory path reads "
                            f"{', '.join(CHUNKED)}); convert it, e.g. imunoise simulate's writers or pandas' to_parquet")
 
@@ -97,6 +101,35 @@ def _npy(path, rows, opts) -> Chunked:
                             None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
 
     return Chunked(str(path), "npy", tuple(rec.channels), n, blocks)
+
+
+def _csv(path, opts) -> Chunked:
+    from imunoise.analysis.io import _common, imucsv
+    from imunoise.analysis.io._fastcsv import iter_numeric
+
+    unknown = set(opts) - {"gyro_unit", "accel_unit", "time_unit"}
+    if unknown:
+        raise InputError(path, f"unknown reader option(s) {', '.join(sorted(unknown))} (imunoise CSV takes gyro_unit, "
+                               "accel_unit, time_unit)")
+    p, names, channels, ignored, groups, header_line = imucsv.layout(path)
+    rows = None
+
+    def blocks():
+        line = header_line + 1  # the file line of the next sample
+        last = None
+        for arrays in iter_numeric(p, names, groups, skip_lines=header_line):
+            t = arrays["t"]
+            if len(t) == 0:
+                continue
+            # across pieces too: the previous piece's last time before this one's first
+            _common.check_time(path, t if last is None else np.r_[last, t], first_line=line if last is None else line - 1)
+            last = float(t[-1])
+            rec = _common.recording(path, imucsv.NAME, t, arrays["data"], channels, arrays.get("temp"),
+                                    ignored_columns=ignored or None)
+            line += len(t)
+            yield _common.in_units(path, rec, opts.get("gyro_unit"), opts.get("accel_unit"), opts.get("time_unit"))
+
+    return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks)
 
 
 __all__ = ["open_chunks", "Chunked", "CHUNKED"]

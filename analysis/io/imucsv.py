@@ -47,6 +47,33 @@ def sniff(path) -> bool:
 OPTIONS = _common.UNIT_OPTIONS
 
 
+def layout(path):
+    """The file's header, checked: (path, all column names, channels in gx..az order, ignored
+    columns, the reader's column groups, the header's line number). InputError as :func:`read`."""
+    p, header, header_line_no = _common.text_header(path, "an imunoise CSV file")
+    if header is None:
+        raise InputError(path, "no header line (expected " + EXPECTED + ")")
+    names = parse_header(header)
+    if len(set(names)) != len(names):
+        dup = sorted({c for c in names if names.count(c) > 1})
+        raise InputError(path, f"duplicate columns {', '.join(dup)}", line=header_line_no)
+    channels = [c for c in CHANNELS if c in names]
+    if "t" not in names or not channels:
+        found = ",".join(names) if len(",".join(names)) < 120 else ",".join(names)[:117] + "..."
+        hint = ""
+        if all(_is_number(c) for c in names if c):
+            hint = " (the first line holds numbers: is the header missing?)"
+        else:
+            hint = " (for other column names use format 'generic-csv' with a column map)"
+        raise InputError(path, f"unknown columns: found {found}; expected {EXPECTED}{hint}",
+                         line=header_line_no)
+    ignored = [c for c in names if c not in HEADER and c not in OPTIONAL]
+    groups = [Group("t", ["t"], flat=True), Group("data", channels)]
+    if "temp" in names:
+        groups.append(Group("temp", ["temp"], flat=True))
+    return p, names, channels, ignored, groups, header_line_no
+
+
 def read(path, *, progress=None, **options) -> Recording:
     """Read an imunoise CSV file.
 
@@ -71,27 +98,7 @@ def read(path, *, progress=None, **options) -> Recording:
         Missing, empty, binary or header-only file; unknown columns (what was found and expected);
         text in a number (line and column); time going backwards (line).
     """
-    p, header, header_line_no = _common.text_header(path, "an imunoise CSV file")
-    if header is None:
-        raise InputError(path, "no header line (expected " + EXPECTED + ")")
-    names = parse_header(header)
-    if len(set(names)) != len(names):
-        dup = sorted({c for c in names if names.count(c) > 1})
-        raise InputError(path, f"duplicate columns {', '.join(dup)}", line=header_line_no)
-    channels = [c for c in CHANNELS if c in names]
-    if "t" not in names or not channels:
-        found = ",".join(names) if len(",".join(names)) < 120 else ",".join(names)[:117] + "..."
-        hint = ""
-        if all(_is_number(c) for c in names if c):
-            hint = " (the first line holds numbers: is the header missing?)"
-        else:
-            hint = " (for other column names use format 'generic-csv' with a column map)"
-        raise InputError(path, f"unknown columns: found {found}; expected {EXPECTED}{hint}",
-                         line=header_line_no)
-    ignored = [c for c in names if c not in HEADER and c not in OPTIONAL]
-    groups = [Group("t", ["t"], flat=True), Group("data", channels)]
-    if "temp" in names:
-        groups.append(Group("temp", ["temp"], flat=True))
+    p, names, channels, ignored, groups, header_line_no = layout(path)
     arrays = read_numeric(p, names, groups, skip_lines=header_line_no, progress=progress)
     t = arrays["t"]
     if len(t) == 0:

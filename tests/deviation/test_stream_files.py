@@ -27,18 +27,29 @@ def _write(rec, path, how):
         import pandas as pd
         df = pd.DataFrame({"t": rec.t, **{c: rec.data[:, j] for j, c in enumerate(rec.channels)}, "temp": rec.temp})
         df.to_parquet(path, row_group_size=50_000)  # Snappy, pyarrow's defaults otherwise
+    elif how == "csv":
+        io.write(rec, path, "csv")
     else:
         io.write(rec, path, "npy")
     return path
 
 
-@pytest.mark.parametrize("how,name", [("imunoise", "r.parquet"), ("pandas", "p.parquet"), ("npy", "r.npy")])
+@pytest.mark.parametrize("how,name", [("imunoise", "r.parquet"), ("pandas", "p.parquet"), ("npy", "r.npy"),
+                                      ("csv", "r.csv")])
 def test_blocks_join_to_the_whole_file_and_give_the_batch_adev(rec, tmp_path, how, name):
     path = _write(rec, tmp_path / name, how)
     whole = io.read(path)
     ch = open_chunks(path, rows=33_333)
-    blocks = list(ch())
-    assert len(blocks) > 2 and ch.rows == len(whole) and ch.channels == whole.channels
+    if how == "csv":  # pieces of 64 MiB of text: smaller ones here, so that there are several
+        import imunoise.analysis.io._fastcsv as fc
+        old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 20
+        try:
+            blocks = list(ch())
+        finally:
+            fc.PIECE_BYTES = old
+    else:
+        blocks = list(ch())
+    assert len(blocks) > 2 and ch.rows in (len(whole), -1) and ch.channels == whole.channels
     np.testing.assert_array_equal(np.concatenate([b.t for b in blocks]), whole.t)
     np.testing.assert_array_equal(np.concatenate([b.data for b in blocks]), whole.data)
     np.testing.assert_array_equal(np.concatenate([b.temp for b in blocks]), whole.temp)
@@ -49,7 +60,28 @@ def test_blocks_join_to_the_whole_file_and_give_the_batch_adev(rec, tmp_path, ho
 
 
 def test_a_format_not_chunked_says_so(rec, tmp_path):
-    path = tmp_path / "r.csv"
-    io.write(rec, path, "csv")
+    path = tmp_path / "r.npz"
+    io.write(rec, path, "npz")
     with pytest.raises(InputError, match="not supported yet"):
         open_chunks(path)
+
+
+def test_csv_pieces_check_the_time_across_them(rec, tmp_path):
+    """Time going backwards where one piece ends and the next begins is refused with its line."""
+    import imunoise.analysis.io._fastcsv as fc
+
+    path = tmp_path / "back.csv"
+    io.write(rec, path, "csv")
+    lines = path.read_text().splitlines()
+    k = len(lines) // 2
+    lines[k] = "0.5" + lines[k][lines[k].index(","):]  # a time far earlier than its neighbours
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match="backwards") as whole:
+        io.read(path)
+    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 20
+    try:
+        with pytest.raises(InputError, match="backwards") as e:
+            list(open_chunks(path)())
+    finally:
+        fc.PIECE_BYTES = old
+    assert str(e.value) == str(whole.value)
