@@ -267,7 +267,7 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     dict
         The ``imunoise.analysis/1`` document (plain Python types; see the module docstring).
     """
-    from imunoise.analysis import __version__, oadev
+    from imunoise.analysis import oadev
     from imunoise.analysis.noise import checks as _checks
 
     consume = bool(options.pop("_consume", False))  # analyze_path's own recording: samples may be overwritten
@@ -291,34 +291,85 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     finally:
         if pre is not None:
             pre.join()
+    doc = _document(res, prep, rec.channels, n, rate, options, prog, source=recording.source or "",
+                    input_samples=len(recording), input_duration=_input_duration(recording.t, rate),
+                    t0=_f(rec.t[0]) if n else None, meta=recording.meta)
+    prog(1.0, "done")
+    return doc
+
+
+def _input_duration(t, rate):
+    return _f((t[-1] - t[0]) + 1.0 / rate) if len(t) else 0.0
+
+
+def _document(res, prep, names, n, rate, options, prog, *, source, input_samples, input_duration, t0, meta) -> dict:
+    """The ``imunoise.analysis/1`` document from the deviations ``res`` of the stretch the checks
+    ``prep`` chose (``n`` samples): the fits, then the keys (the in-memory and the chunked path)."""
+    from imunoise.analysis import __version__
+
     prog(0.6, "fitting the noise model")
     channels = {}
-    for k, name in enumerate(rec.channels):
+    for k, name in enumerate(names):
         channels[name] = _channel(name, res.channel(k), prep, n + 1, rate, options)
-        prog(0.6 + 0.4 * (k + 1) / len(rec.channels), f"fitted {name}")
-    t_in = recording.t
+        prog(0.6 + 0.4 * (k + 1) / len(names), f"fitted {name}")
     doc = {
         "schema": SCHEMA,
-        "source": recording.source or "",
+        "source": source,
         "rate_hz": float(rate),
         "duration_s": float(n / rate),
         "samples": int(n),
         "confidence": CONFIDENCE,
-        "input": {"samples": int(len(recording)),
-                  "duration_s": _f((t_in[-1] - t_in[0]) + 1.0 / rate) if len(t_in) else 0.0},
+        "input": {"samples": int(input_samples), "duration_s": input_duration},
         "stretch": {"first": int(prep.stretch[0]), "stop": int(prep.stretch[1]),
-                    "t0": _f(rec.t[0]) if n else None, "interpolated": int(prep.interpolated)},
+                    "t0": t0, "interpolated": int(prep.interpolated)},
         "checks": [c.as_dict() for c in prep.checks],
         "channels": channels,
         "model": "sigma^2(tau) = 3 Q^2/tau^2 + N^2/tau + (2 ln 2/pi) B^2 + K^2 tau/3 + R^2 tau^2/2 (IEEE Std 952)",
         "software": {"name": "imunoise", "version": __version__},
-        **_provenance(recording.meta),
+        **_provenance(meta),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "options": {k: v for k, v in options.items() if k in ("channels", "trim_warmup", "taus", "max_tau_fraction")
                     and isinstance(v, (str, bool, int, float, list, tuple))},
     }
     prog(1.0, "done")
     return doc
+
+
+def analyze_chunked(chunked, *, progress=None, spool_dir=None, **options) -> dict:
+    """:func:`analyze` of a recording read in blocks (:func:`imunoise.analysis.io.chunks.open_chunks`),
+    in bounded memory (issue #23): the data checks from sequential reads
+    (:func:`imunoise.analysis.noise.chunked.prepare_chunked`), the overlapping Allan deviation with
+    the phase in a spool file in ``spool_dir`` (:func:`imunoise.analysis.deviation.stream.stream_oadev`),
+    then the same fits. The same document as :func:`analyze` of the whole recording: checks,
+    counts and statuses equal, deviations, EDFs and intervals within 1e-12 relative (the sums of
+    squares add their terms in another order). The options of :func:`analyze`.
+    """
+    from imunoise.analysis.deviation.stream import stream_oadev
+    from imunoise.analysis.noise.chunked import prepare_chunked
+
+    known = {"channels", "trim_warmup", "full_scale", "taus", "max_tau_fraction", "fit_lines", "terms"}
+    unknown = set(options) - known
+    if unknown:
+        raise TypeError(f"analyze_chunked() got unknown option(s): {', '.join(sorted(unknown))}")
+    prog = _Progress(progress)
+    prog(0.0, "checking the data (reading the file in blocks)")
+    prep = prepare_chunked(chunked, channels=options.get("channels"),
+                           trim_warmup=bool(options.get("trim_warmup", False)), full_scale=options.get("full_scale"))
+    rate, n = prep.rate_hz, prep.n
+    prog(0.15, f"Allan deviation of {len(prep.channels)} channel(s) x {n} samples, in blocks")
+    pre = _prefetch(n + 1, rate, options)
+    try:
+        res = stream_oadev(prep.source(), rate, options.get("taus", "octave"), confidence=CONFIDENCE,
+                           spool_dir=spool_dir, progress=lambda f, msg: prog(0.15 + 0.45 * f, msg))
+    except ValueError as e:
+        raise ImunoiseError(f"cannot compute the Allan deviation: {e}") from None
+    finally:
+        if pre is not None:
+            pre.join()
+    prep.finish()
+    return _document(res, prep, prep.channels, n, rate, options, prog, source=prep.source_name or str(chunked.path),
+                     input_samples=prep.input_samples, input_duration=_f(prep.input_duration_s), t0=prep.t0,
+                     meta=prep.meta)
 
 
 def _prefetch(n_phase: int, rate: float, options: dict):

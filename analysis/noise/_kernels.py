@@ -115,11 +115,12 @@ def _extremes(x, a, e):
     return (h2 if h2 > h0 else h0), (l2 if l2 < l0 else l0)
 
 
-@njit(cache=True, nogil=True, aot=("float64[::1], int64, float64[:, ::1], float64[:, ::1], int64",))
-def _column_pass(x, L, ws, wq, j):
+@njit(cache=True, nogil=True, aot=("float64[::1], int64, float64[:, ::1], float64[:, ::1], int64, float64",))
+def _column_pass(x, L, ws, wq, j, r):
     """One channel (1-D ``x``): ``(hi, count at hi, lo, count at lo, non-finite, ref)`` and the
     sums of ``x - ref`` and their squares over windows of ``L`` rows into ``ws[:, j]``,
-    ``wq[:, j]`` (``ref = x[0]``, the tail that fills no window left out of them).
+    ``wq[:, j]`` (``ref = r``: ``x[0]`` for a whole column, the column's first value for a block
+    of it (the chunked checks); the tail that fills no window left out of them).
 
     Window by window (the window sits in L1 for the three short loops): the moments, the window's
     extremes, and the samples equal to them only when they reach the running extremes (rare
@@ -128,7 +129,6 @@ def _column_pass(x, L, ws, wq, j):
     """
     n = x.shape[0]
     W = ws.shape[0]
-    r = x[0]
     h = -np.inf
     lw = np.inf
     ch = 0
@@ -221,27 +221,34 @@ def _layout(data):
     return np.ascontiguousarray(data), False
 
 
-def levels(data: np.ndarray, window: int = 0):
+def levels(data: np.ndarray, window: int = 0, ref=None, second: bool = True):
     """Per column: the two largest and two smallest distinct finite values with their counts,
     the number of non-finite values and, with ``window`` > 0, the window sums of
     :func:`window_sums` (from the same pass). The second levels are looked for only in columns
     with at least 3 samples at an extreme (a possible rail); elsewhere they are NaN, count 0.
 
     Returns ``hi, cnt_hi, hi2, cnt_hi2, lo, cnt_lo, lo2, cnt_lo2, bad`` (arrays of length c), and
-    ``(s, q, ref)`` as well when ``window`` > 0.
+    ``(s, q, ref)`` as well when ``window`` > 0. ``ref`` (one value per column): the window sums'
+    reference for a block of a longer series (its first row; default this block's first row),
+    summed as the whole series' would be (the chunked checks, :mod:`imunoise.analysis.noise.chunked`).
+    ``second=False`` skips the second levels (a block's are not the series').
     """
     data = np.asarray(data, dtype=np.float64)
     c = data.shape[1]
     ch, cl, ch2, cl2 = (np.zeros(c, dtype=np.int64) for _ in range(4))
     hi2, lo2 = np.full(c, np.nan), np.full(c, np.nan)
     if data.strides[0] == data.itemsize and window > 0 and data.shape[0] > 0:  # contiguous columns
-        hi, lo, bad, ws, wq, ref = _by_column(data, int(window), ch, cl)
+        hi, lo, bad, ws, wq, ref = _by_column(data, int(window), ch, cl, ref)
     else:
         a, cm = _layout(data)
-        hi, lo, bad, ws, wq, ref = _pass1(a, cm, int(window))
+        if ref is None:
+            hi, lo, bad, ws, wq, ref = _pass1(a, cm, int(window))
+        else:  # the same sums in the same order, about the given reference
+            hi, lo, bad, _, _, _ = _pass1(a, cm, 0)
+            ws, wq, ref = window_sums(data, int(window), ref) if window > 0 else (None, None, ref)
         for j in range(c):
             ch[j], cl[j] = _count_eq(data[:, j], hi[j], lo[j])
-    for j in range(c):
+    for j in range(c if second else 0):
         col = data[:, j]
         if ch[j] >= 3 or cl[j] >= 3:
             _, hi2[j], ch2[j], _, lo2[j], cl2[j] = _pass2(col, hi[j], lo[j])
@@ -249,15 +256,17 @@ def levels(data: np.ndarray, window: int = 0):
     return out + ((ws, wq, ref),) if window > 0 else out
 
 
-def _by_column(data, L, ch, cl):
-    """:func:`_pass1` and the extreme counts for column-major ``data``, channels on threads."""
+def _by_column(data, L, ch, cl, ref=None):
+    """:func:`_pass1` and the extreme counts for column-major ``data``, channels on threads
+    (window sums about ``ref``, default the first row)."""
     from imunoise.analysis.deviation.kernels import _run, default_workers
 
     n, c = data.shape
     W = n // L
     ws = np.zeros((W, c))
     wq = np.zeros((W, c))
-    res = _run(_column_pass, [(data[:, j], L, ws, wq, j) for j in range(c)],
+    ref = data[0] if ref is None else ref
+    res = _run(_column_pass, [(data[:, j], L, ws, wq, j, float(ref[j])) for j in range(c)],
                1 if n * c < (1 << 16) else default_workers())
     hi = np.array([r[0] for r in res])
     lo = np.array([r[2] for r in res])
@@ -288,8 +297,8 @@ def odd_intervals(t, gap):
     return out
 
 
-@njit(cache=True, aot=("float64[:, ::1], int64, boolean",))
-def _window_sums(data, L, channel_major):
+@njit(cache=True, aot=("float64[:, ::1], int64, boolean, float64[::1]",))
+def _window_sums(data, L, channel_major, ref):
     if channel_major:
         c, n = data.shape
     else:
@@ -297,9 +306,6 @@ def _window_sums(data, L, channel_major):
     W = n // L
     s = np.zeros((W, c))
     q = np.zeros((W, c))
-    ref = np.empty(c)
-    for j in range(c):
-        ref[j] = data[j, 0] if channel_major else data[0, j]
     if channel_major:
         for j in range(c):
             r = ref[j]
@@ -322,12 +328,16 @@ def _window_sums(data, L, channel_major):
     return s, q, ref
 
 
-def window_sums(data: np.ndarray, L: int):
+def window_sums(data: np.ndarray, L: int, ref=None):
     """Sums and sums of squares over consecutive windows of L rows (the tail is dropped), per column,
-    about the first row (so a large offset such as gravity costs no precision): ``(s, q, ref)``
-    with ``s, q`` of shape (n // L, c)."""
-    a, cm = _layout(np.asarray(data, dtype=np.float64))
-    return _window_sums(a, int(L), cm)
+    about the first row (so a large offset such as gravity costs no precision), or about ``ref``
+    (one value per column: a block of a longer series about that series' first row): ``(s, q, ref)``
+    with ``s, q`` of shape (n // L, c). Each window's sums add its rows in order, whatever the
+    memory layout: a window's sums do not depend on where the block it sits in starts."""
+    data = np.asarray(data, dtype=np.float64)
+    a, cm = _layout(data)
+    ref = np.array(data[0] if ref is None else ref, dtype=np.float64)
+    return _window_sums(a, int(L), cm, ref)
 
 
 @njit(cache=True, nogil=True, aot=("float64[:], int64", "float64[::1], int64"))

@@ -148,9 +148,30 @@ def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
         bad = int(np.count_nonzero(~np.isfinite(t)))
         raise ImunoiseError(f"{bad} timestamp(s) are NaN or infinite")
     t = np.ascontiguousarray(t)
-    pos = _kernels.positive_intervals(t, min(n, 1_000_001))  # of the first million intervals
+    pos = _kernels.positive_intervals(t, min(n, HEAD_INTERVALS + 1))  # of the first million intervals
     if pos.size == 0:
         pos = _kernels.positive_intervals(t, n)
+    rate, med = _rate_checks(n, pos, checks)
+    odd = _kernels.odd_intervals(t, GAP_FACTOR * med)
+    dto = t[odd + 1] - t[odd]
+    back = odd[dto < 0]
+    dup = odd[dto == 0]
+    gaps = odd[dto > GAP_FACTOR * med]
+    same = (np.all(data[dup] == data[dup + 1], axis=1) | np.all(np.isnan(data[dup]) & np.isnan(data[dup + 1]), axis=1)
+            if dup.size else np.zeros(0, dtype=bool))
+    breaks, drop = _odd_checks(checks, med, back, t[back], t[back + 1], dup[same] + 1, dup[~same], t[dup[~same]],
+                               gaps, t[gaps + 1] - t[gaps], t[gaps])
+    return rate, breaks, drop
+
+
+#: the rate and jitter are read off the first million intervals (a 1 kHz run's first 17 min)
+HEAD_INTERVALS = 1_000_000
+
+
+def _rate_checks(n: int, pos: np.ndarray, checks: list) -> tuple[float, float]:
+    """``(rate, median interval)`` from the positive intervals ``pos`` of the first
+    ``HEAD_INTERVALS`` (all of them where those hold none) of ``n`` timestamps, and the rate,
+    time-unit and jitter checks."""
     if pos.size == 0:
         raise ImunoiseError("all timestamps are equal: no sample rate")
     med = float(np.median(pos))
@@ -169,43 +190,44 @@ def _timestamps(t: np.ndarray, data: np.ndarray, checks: list):
         checks.append(Check("jitter", "warning",
                             f"sample intervals vary by {100 * jitter:.2g} % (rms): the Allan deviation assumes uniform sampling",
                             data={"jitter": jitter}))
-    odd = _kernels.odd_intervals(t, GAP_FACTOR * med)
-    dto = t[odd + 1] - t[odd]
-    back = odd[dto < 0]
-    dup = odd[dto == 0]
-    gaps = odd[dto > GAP_FACTOR * med]
-    breaks = set((back + 1).tolist()) | set((gaps + 1).tolist())
-    drop = np.zeros(0, dtype=np.int64)
-    if back.size:
+    return rate, med
+
+
+def _odd_checks(checks: list, med: float, back, t_back, t_back_next, drop, conflict, t_conflict,
+                gaps, lengths, t_gaps) -> tuple[np.ndarray, np.ndarray]:
+    """The checks of the odd intervals (index arrays, in order): ``back`` (the time goes backwards
+    after them), ``drop`` (rows repeating the time and values of the row before, dropped),
+    ``conflict`` (rows whose next row repeats the time with other values), ``gaps`` (intervals
+    over GAP_FACTOR median intervals, of ``lengths`` s), with the times the messages quote.
+    Returns ``(breaks, drop)``: the rows the recording is split before, the rows dropped."""
+    breaks = set((np.asarray(back) + 1).tolist()) | set((np.asarray(gaps) + 1).tolist())
+    drop = np.asarray(drop, dtype=np.int64)
+    if len(back):
         i = int(back[0])
         checks.append(Check("non_monotonic", "warning",
-                            f"timestamps go backwards at {back.size} place(s), first after sample {i} "
-                            f"(t = {_fmt_t(t[i])} then {_fmt_t(t[i + 1])}); the recording is split there",
-                            data={"count": int(back.size), "first_index": i}))
-    if dup.size:
-        same = np.all(data[dup] == data[dup + 1], axis=1) | np.all(np.isnan(data[dup]) & np.isnan(data[dup + 1]), axis=1)
-        drop = dup[same] + 1
-        conflict = dup[~same]
-        if drop.size:
-            checks.append(Check("duplicates", "warning",
-                                f"{drop.size} duplicated sample(s) (same time, same values) dropped",
-                                data={"count": int(drop.size)}))
-        if conflict.size:
-            checks.append(Check("duplicate_times", "warning",
-                                f"{conflict.size} timestamp(s) repeat with different values, first at t = {_fmt_t(t[conflict[0]])}; "
-                                "the recording is split there",
-                                data={"count": int(conflict.size)}))
-            breaks |= set((conflict + 1).tolist())
-    if gaps.size:
-        lengths = t[gaps + 1] - t[gaps]
+                            f"timestamps go backwards at {len(back)} place(s), first after sample {i} "
+                            f"(t = {_fmt_t(t_back[0])} then {_fmt_t(t_back_next[0])}); the recording is split there",
+                            data={"count": int(len(back)), "first_index": i}))
+    if drop.size:
+        checks.append(Check("duplicates", "warning",
+                            f"{drop.size} duplicated sample(s) (same time, same values) dropped",
+                            data={"count": int(drop.size)}))
+    if len(conflict):
+        checks.append(Check("duplicate_times", "warning",
+                            f"{len(conflict)} timestamp(s) repeat with different values, first at t = {_fmt_t(t_conflict[0])}; "
+                            "the recording is split there",
+                            data={"count": int(len(conflict))}))
+        breaks |= set((np.asarray(conflict) + 1).tolist())
+    if len(gaps):
+        lengths = np.asarray(lengths)
         k = int(np.argmax(lengths))
-        missing = float(lengths.sum() / med - gaps.size)  # a gap of j intervals lacks j - 1 samples
+        missing = float(lengths.sum() / med - len(gaps))  # a gap of j intervals lacks j - 1 samples
         checks.append(Check("gaps", "warning",
-                            f"{gaps.size} gap(s) in the timestamps, longest {lengths[k]:.6g} s at t = {_fmt_t(t[gaps[k]])} "
+                            f"{len(gaps)} gap(s) in the timestamps, longest {lengths[k]:.6g} s at t = {_fmt_t(t_gaps[k])} "
                             f"({missing:.0f} samples missing in all); the recording is split at gaps",
-                            data={"count": int(gaps.size), "longest_s": float(lengths[k]),
+                            data={"count": int(len(gaps)), "longest_s": float(lengths[k]),
                                   "missing_samples": missing}))
-    return rate, np.array(sorted(breaks), dtype=np.int64), drop
+    return np.array(sorted(breaks), dtype=np.int64), drop
 
 
 # --------------------------------------------------------------------------- samples
@@ -234,19 +256,35 @@ def _saturation(data: np.ndarray, names, full_scale, lv):
         for cnt, cnt2, ext, name in ((c_hi[j], c_hi2[j], hi[j], "maximum"), (c_lo[j], c_lo2[j], lo[j], "minimum")):
             if cnt >= 3 and cnt > 2 * cnt2:
                 at = data[:, j] == ext
-                idx = np.flatnonzero(at)
-                # stuck: consecutive samples at the rail (or many of them), not a few stray spikes
-                run = int(np.max(np.diff(np.concatenate(([-1], np.flatnonzero(np.diff(idx) != 1), [len(idx) - 1])))))
-                if run < 3 and cnt < 20:
+                h = _stuck(cnt, ext, name, np.flatnonzero(at))
+                if h is None:
                     continue
                 mask = at if mask is None else (mask | at)
-                how.append(f"{int(cnt)} samples stuck at the {name} {ext:.6g} (up to {run} in a row)")
+                how.append(h)
         if mask is not None:
             out[j] = (mask, "; ".join(how))
     return out
 
 
+def _stuck(cnt: int, ext: float, name: str, idx: np.ndarray) -> str | None:
+    """The finding for ``cnt`` samples at a channel's ``name`` ("maximum"/"minimum") ``ext``, at
+    rows ``idx``, or None where they are a few stray spikes, not a rail."""
+    # stuck: consecutive samples at the rail (or many of them), not a few stray spikes
+    run = int(np.max(np.diff(np.concatenate(([-1], np.flatnonzero(np.diff(idx) != 1), [len(idx) - 1])))))
+    if run < 3 and cnt < 20:
+        return None
+    return f"{int(cnt)} samples stuck at the {name} {ext:.6g} (up to {run} in a row)"
+
+
 # --------------------------------------------------------------------------- segments
+
+
+def _gaps_to_fill(odd: np.ndarray, dt: np.ndarray, med: float):
+    """The short gaps to fill among the odd intervals ``odd`` (of lengths ``dt``): ``(i, k)``, each
+    gap's left row and the samples it lacks (FILL_MAX, a whole number of intervals ``med``)."""
+    k = np.rint(dt / med).astype(np.int64) - 1  # samples missing
+    ok = (k >= 1) & (k <= FILL_MAX) & (np.abs(dt - (k + 1) * med) <= 0.25 * med)
+    return odd[ok], k[ok]
 
 
 def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
@@ -257,10 +295,7 @@ def _fill_short_gaps(t: np.ndarray, data: np.ndarray, temp, med: float):
     odd = _kernels.odd_intervals(np.ascontiguousarray(t), GAP_FACTOR * med)
     if odd.size == 0:
         return None
-    dt = t[odd + 1] - t[odd]
-    k = np.rint(dt / med).astype(np.int64) - 1  # samples missing
-    ok = (k >= 1) & (k <= FILL_MAX) & (np.abs(dt - (k + 1) * med) <= 0.25 * med)
-    i, k = odd[ok], k[ok]
+    i, k = _gaps_to_fill(odd, t[odd + 1] - t[odd], med)
     total = int(k.sum())
     if total == 0:
         return None
@@ -609,6 +644,178 @@ def _gyro_units_check(ev: dict) -> Check:
     return Check("gyro_units", "info", msg, data=ev)
 
 
+# --------------------------------------------------------------------------- findings
+# (shared by prepare and the chunked checks: the same messages from the same numbers)
+
+
+def _nan_checks(nbad, rows: int, want, checks, ch_checks) -> None:
+    for j, c in enumerate(want):
+        if nbad[j]:
+            ch_checks[c].append(Check("nan", "warning", f"{int(nbad[j])} NaN or infinite sample(s)", c,
+                                      {"count": int(nbad[j])}))
+    checks.append(Check("nan", "warning",
+                        f"{rows} row(s) with NaN or infinite samples; the recording is split at them",
+                        data={"rows": rows}))
+
+
+def _saturation_check(c: str, how: str, count: int) -> Check:
+    return Check("saturation", "warning", f"saturated: {how}; those samples are excluded", c, {"count": count})
+
+
+def _gaps_not_filled(filled: int, n: int) -> Check:
+    return Check("gaps_not_filled", "info",
+                 f"the short gaps lack {filled} samples, {100 * filled / n:.2g} % of the recording: over the "
+                 f"{100 * FILL_FRACTION:g} % that may be interpolated, so the recording is split at them",
+                 data={"samples": filled})
+
+
+def _gaps_filled(ngaps: int, nfill: int, n: int) -> Check:
+    return Check("gaps_filled", "warning" if nfill > 0.01 * n else "info",
+                 f"{ngaps} short gap(s) filled: {nfill} missing sample(s) ({100 * nfill / n:.2g} % of the "
+                 f"recording, at most {FILL_MAX} in a row) interpolated between their neighbours instead "
+                 "of splitting the recording there; the white-noise level of the curve, and N, may be off "
+                 f"by up to {75 * nfill / n:.2g} %", data={"gaps": ngaps, "samples": nfill})
+
+
+def _refuse(a: int, b: int, n: int, min_samples: int, checks, ch_checks):
+    """Raise: the longest clean stretch ``a:b`` of ``n`` rows is too short. The findings that cut
+    the recording go in the message itself: a refusal is all a caller may get to see (the CLI
+    prints it alone, the report is not written)."""
+    if b - a == n:
+        raise ImunoiseError(f"only {n} samples (need {min_samples} for an Allan-variance fit)")
+    why = [c.message for c in checks if c.severity != "info"]
+    why += [f"{c.channel}: {c.message}" for lst in ch_checks.values() for c in lst if c.severity != "info"]
+    raise ImunoiseError(
+        f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} of {n} samples "
+        f"(need {min_samples})" + (": " + "; ".join(why) if why else "")
+    )
+
+
+def _stretch_check(a: int, b: int, n: int, first: int, stop: int, rate: float) -> Check:
+    frac = (b - a) / n
+    sev = "warning" if frac < 0.9 else "info"
+    return Check("stretch", sev,
+                 f"analysing the longest clean stretch: samples {first} to {stop - 1}, "
+                 f"{(b - a) / rate:.6g} s ({100 * frac:.3g} % of the recording)",
+                 data={"first": first, "stop": stop, "fraction": frac})
+
+
+# --------------------------------------------------------------------------- the stretch's checks
+# (shared by prepare and the chunked checks of imunoise.analysis.noise.chunked: the same messages
+# from the same numbers)
+
+
+def _warmup_checks(ws, wref, L, rate, want, nrec, trim_warmup, min_samples, checks, ch_checks):
+    """The warm-up of each channel from the stretch's 1 s window sums: ``(warm, cut, w0)``, the
+    rows to trim (0 unless trimmed) and the first window wholly after them."""
+    warm = {}
+    blocks, blen = _blocks_from_windows(ws, wref, L, 200) if nrec >= 2000 else (None, None)
+    for j, c in enumerate(want):
+        w = None if blocks is None else warmup_blocks(blocks[:, j], blen / rate, nrec / rate)
+        warm[c] = w
+        if w is not None:
+            msg = f"warm-up transient at the start, settling in about {w:.4g} s"
+            msg += ": trimmed" if trim_warmup else " (use --trim-warmup / trim_warmup=True to drop it)"
+            ch_checks[c].append(Check("warmup", "warning", msg, c, {"seconds": w, "trimmed": bool(trim_warmup)}))
+    cut = 0
+    if trim_warmup and any(v is not None for v in warm.values()):
+        cut = int(np.ceil(max(v for v in warm.values() if v is not None) * rate))
+        if nrec - cut >= min_samples:
+            checks.append(Check("warmup_trimmed", "info", f"first {cut / rate:.6g} s ({cut} samples) trimmed as warm-up",
+                                data={"seconds": cut / rate, "samples": cut}))
+        else:
+            cut = 0
+    return warm, cut, -(-cut // L)  # windows wholly after the cut
+
+
+def _static_checks(ws, wq, wref, L, rate, want, checks, ch_checks) -> None:
+    """Motion bursts per channel; the accelerometers' units, gravity and tilt (from the windows)."""
+    for j, c in enumerate(want):
+        cnt, t_first, ratio = _bursts(ws[:, j], wq[:, j], L, rate)
+        if cnt:
+            ch_checks[c].append(Check("not_static", "warning",
+                                      f"not static: {cnt} one-second window(s) with {ratio:.3g}x the typical spread, "
+                                      f"first at {t_first:.6g} s into the stretch (motion or vibration)",
+                                      c, {"windows": cnt, "first_s": t_first, "max_ratio": ratio}))
+    acc = [j for j, c in enumerate(want) if sensor_of(c) == "accel"]
+    unit = None
+    if len(acc) == 3 and ws.shape[0] >= 1:
+        # units: at rest the three axes read gravity, 9.81 m/s^2; in g or mg they read 1 or 1000
+        gm = float(np.linalg.norm(_blocks_from_windows(ws[:, acc], wref[acc], L, 1)[0][0]))  # the whole mean
+        unit = _accel_unit_suspect(gm)
+        if unit:
+            checks.append(Check("accel_units", "warning",
+                                f"the accelerometers read {gm:.4g} m/s^2 at rest, where gravity gives {units.G0:.4g}: "
+                                f"the samples look like {unit}, not m/s^2, and every accelerometer term would come out "
+                                f"{1.0 / (units.G0 * G_UNITS[unit]):.3g} times its true value "
+                                f"(give the reader the unit, -O accel_unit={unit}: the imunoise CSV, generic CSV, npy, npz and "
+                                "Parquet readers take it)",
+                                data={"norm": gm, "looks_like": unit}))
+    if len(acc) == 3 and ws.shape[0] >= 100:
+        bm, _ = _blocks_from_windows(ws[:, acc], wref[acc], L, 100)
+        g = np.linalg.norm(bm, axis=1)
+        if np.all(g > (0.0 if unit else 1.0)):  # a direction needs gravity; in g units it is ~1
+            u = bm / g[:, None]
+            tilt = float(np.degrees(np.arccos(np.clip((u @ u.T).min(), -1.0, 1.0))))  # widest pair of blocks
+            gm = float(np.median(g))
+            checks.append(Check("gravity", "info", f"mean specific force {gm:.5g} m/s^2 ({gm / units.G0:.4g} g)",
+                                data={"norm": gm}))
+            if tilt > 1.0:
+                checks.append(_tilt_or_drift(bm, u, tilt))
+
+
+def _temperature_check(lo: float, hi: float) -> Check:
+    span = float(hi - lo)
+    sev = "warning" if span > 2.0 else "info"
+    extra = ": bias follows temperature, so expect extra random walk / ramp" if span > 2.0 else ""
+    return Check("temperature", sev, f"temperature {lo:.4g} to {hi:.4g} degC{extra}", data={"min": float(lo), "max": float(hi)})
+
+
+#: rows at the start of the stretch the quantisation and spectral checks read (at most)
+QUANT_SAMPLES = 200_000
+LINE_SAMPLES = 1 << 19
+
+
+def _sample_checks(data, filled, rate, want, ch_checks):
+    """Quantisation and spectral lines from the first rows of the stretch (``data``: at least its
+    first LINE_SAMPLES rows and QUANT_SAMPLES rows not ``filled``, or all of it):
+    ``(qsteps, lines)``."""
+    qsteps, lines = {}, {}
+    all_lines = spectral_lines(data, rate, max_samples=LINE_SAMPLES)
+    for j, c in enumerate(want):
+        x = data[:, j]
+        sensor = sensor_of(c)
+        # the step of the sensor's own readings: interpolated samples lie between its levels
+        q = quantization_step(x if filled is None or not filled.any() else x[~filled], QUANT_SAMPLES)
+        qsteps[c] = q
+        if q is not None:
+            nq = q / np.sqrt(12.0 * rate)
+            ch_checks[c].append(Check(
+                "quantization", "info",
+                f"output quantised in steps of {q:.4g} {'rad/s' if sensor == 'gyro' else 'm/s^2'} "
+                f"({units.rate_to_human(sensor, q):.4g} {units.rate_unit(sensor)}); rounding adds white noise "
+                f"of {nq:.3g} {'rad/s/sqrt(Hz)' if sensor == 'gyro' else 'm/s^2/sqrt(Hz)'} to N",
+                c, {"step": q, "white_noise_added": nq}))
+        ls = all_lines[j]
+        lines[c] = ls
+        if ls:
+            desc = ", ".join(
+                f"{d['f_hz']:.4g} Hz ({units.rate_to_human(sensor, d['amplitude']):.3g} {units.rate_unit(sensor)} amplitude)"
+                for d in ls[:3])
+            ch_checks[c].append(Check("periodic", "warning",
+                                      f"periodic disturbance: spectral line(s) at {desc}; fitted as extra terms so they do not bias B",
+                                      c, {"lines": ls}))
+    return qsteps, lines
+
+
+def _gyro_check(ws, wref, L, rate, want, qsteps):
+    gyr = [j for j, c in enumerate(want) if sensor_of(c) == "gyro"]
+    if len(gyr) == 3 and ws.shape[0] >= 16:
+        means = ws[:, gyr] / L + wref[gyr]
+        return _gyro_units_check(gyro_unit_evidence(means, [qsteps[want[j]] for j in gyr], L / rate))
+    return None
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -675,18 +882,10 @@ def prepare(
     nbad = lv[-1]
     if nbad.any():
         nan_rows = ~np.isfinite(data).all(axis=1)
-        for j, c in enumerate(want):
-            if nbad[j]:
-                ch_checks[c].append(Check("nan", "warning", f"{int(nbad[j])} NaN or infinite sample(s)", c,
-                                          {"count": int(nbad[j])}))
-        checks.append(Check("nan", "warning",
-                            f"{int(nan_rows.sum())} row(s) with NaN or infinite samples; the recording is split at them",
-                            data={"rows": int(nan_rows.sum())}))
+        _nan_checks(nbad, int(nan_rows.sum()), want, checks, ch_checks)
         bad = nan_rows
     for j, (m, how) in _saturation(data, want, full_scale, lv).items():
-        c = want[j]
-        ch_checks[c].append(Check("saturation", "warning", f"saturated: {how}; those samples are excluded", c,
-                                  {"count": int(m.sum())}))
+        ch_checks[want[j]].append(_saturation_check(want[j], how, int(m.sum())))
         bad = m if bad is None else (bad | m)
     interpolated = None  # rows filled in (True), on the rows analysed
     if breaks.size:
@@ -694,10 +893,7 @@ def prepare(
         # rows): an interpolated sample is no reading of the sensor's
         filled = _fill_short_gaps(t, data, temp, 1.0 / rate)
         if isinstance(filled, int):
-            checks.append(Check("gaps_not_filled", "info",
-                                f"the short gaps lack {filled} samples, {100 * filled / n:.2g} % of the recording: over the "
-                                f"{100 * FILL_FRACTION:g} % that may be interpolated, so the recording is split at them",
-                                data={"samples": filled}))
+            checks.append(_gaps_not_filled(filled, n))
             filled = None
         if filled is not None:
             t, data, temp, nfill, ngaps, pos = filled
@@ -711,129 +907,34 @@ def prepare(
             again: list[Check] = []
             _, breaks, _ = _timestamps(t, data, again)
             checks[:] = [c for c in checks if c.code != "gaps"] + [c for c in again if c.code == "gaps"]
-            checks.append(Check("gaps_filled", "warning" if nfill > 0.01 * n else "info",
-                                f"{ngaps} short gap(s) filled: {nfill} missing sample(s) ({100 * nfill / n:.2g} % of the "
-                                f"recording, at most {FILL_MAX} in a row) interpolated between their neighbours instead "
-                                "of splitting the recording there; the white-noise level of the curve, and N, may be off "
-                                f"by up to {75 * nfill / n:.2g} %", data={"gaps": ngaps, "samples": nfill}))
+            checks.append(_gaps_filled(ngaps, nfill, n))
             n = len(t)
     a, b = _longest(n, breaks, bad)
     if b - a < min_samples:
-        # the findings that cut the recording, in the message itself: a refusal is all a caller
-        # may get to see (the CLI prints it alone, the report is not written)
-        if b - a == n:
-            raise ImunoiseError(f"only {n} samples (need {min_samples} for an Allan-variance fit)")
-        why = [c.message for c in checks if c.severity != "info"]
-        why += [f"{c.channel}: {c.message}" for lst in ch_checks.values() for c in lst if c.severity != "info"]
-        raise ImunoiseError(
-            f"no usable stretch: the longest run of clean, evenly sampled data has {b - a} of {n} samples "
-            f"(need {min_samples})" + (": " + "; ".join(why) if why else "")
-        )
+        _refuse(a, b, n, min_samples, checks, ch_checks)
     # the stretch in the input's own sample numbers (rows dropped as duplicates and rows
     # interpolated into gaps are not the input's)
     first, stop = _input_rows(src, a, b)
     if (b - a) < n:
-        frac = (b - a) / n
-        sev = "warning" if frac < 0.9 else "info"
-        checks.append(Check("stretch", sev,
-                            f"analysing the longest clean stretch: samples {first} to {stop - 1}, "
-                            f"{(b - a) / rate:.6g} s ({100 * frac:.3g} % of the recording)",
-                            data={"first": first, "stop": stop, "fraction": frac}))
+        checks.append(_stretch_check(a, b, n, first, stop, rate))
     rec = Recording(t[a:b], data[a:b], tuple(want), None if temp is None else temp[a:b],
                     recording.source, dict(recording.meta))
     # 1 s window sums (from the same pass as the levels unless the stretch is not the whole record)
     ws, wq, wref = wins if (wins is not None and a == 0 and b == n) else _kernels.window_sums(rec.data, L)
-    warm = {}
-    blocks, blen = _blocks_from_windows(ws, wref, L, 200) if len(rec) >= 2000 else (None, None)
-    for j, c in enumerate(want):
-        w = None if blocks is None else warmup_blocks(blocks[:, j], blen / rate, len(rec) / rate)
-        warm[c] = w
-        if w is not None:
-            msg = f"warm-up transient at the start, settling in about {w:.4g} s"
-            msg += ": trimmed" if trim_warmup else " (use --trim-warmup / trim_warmup=True to drop it)"
-            ch_checks[c].append(Check("warmup", "warning", msg, c, {"seconds": w, "trimmed": bool(trim_warmup)}))
-    cut = 0
-    if trim_warmup and any(v is not None for v in warm.values()):
-        cut = int(np.ceil(max(v for v in warm.values() if v is not None) * rate))
-        if len(rec) - cut >= min_samples:
-            rec = rec.slice(cut, len(rec))
-            a += cut
-            checks.append(Check("warmup_trimmed", "info", f"first {cut / rate:.6g} s ({cut} samples) trimmed as warm-up",
-                                data={"seconds": cut / rate, "samples": cut}))
-        else:
-            cut = 0
-    w0 = -(-cut // L)  # windows wholly after the cut
+    warm, cut, w0 = _warmup_checks(ws, wref, L, rate, want, len(rec), trim_warmup, min_samples, checks, ch_checks)
+    if cut:
+        rec = rec.slice(cut, len(rec))
+        a += cut
     ws, wq = ws[w0:], wq[w0:]
-    # static?
-    for j, c in enumerate(want):
-        cnt, t_first, ratio = _bursts(ws[:, j], wq[:, j], L, rate)
-        if cnt:
-            ch_checks[c].append(Check("not_static", "warning",
-                                      f"not static: {cnt} one-second window(s) with {ratio:.3g}x the typical spread, "
-                                      f"first at {t_first:.6g} s into the stretch (motion or vibration)",
-                                      c, {"windows": cnt, "first_s": t_first, "max_ratio": ratio}))
-    acc = [j for j, c in enumerate(want) if sensor_of(c) == "accel"]
-    unit = None
-    if len(acc) == 3 and ws.shape[0] >= 1:
-        # units: at rest the three axes read gravity, 9.81 m/s^2; in g or mg they read 1 or 1000
-        gm = float(np.linalg.norm(_blocks_from_windows(ws[:, acc], wref[acc], L, 1)[0][0]))  # the whole mean
-        unit = _accel_unit_suspect(gm)
-        if unit:
-            checks.append(Check("accel_units", "warning",
-                                f"the accelerometers read {gm:.4g} m/s^2 at rest, where gravity gives {units.G0:.4g}: "
-                                f"the samples look like {unit}, not m/s^2, and every accelerometer term would come out "
-                                f"{1.0 / (units.G0 * G_UNITS[unit]):.3g} times its true value "
-                                f"(give the reader the unit, -O accel_unit={unit}: the imunoise CSV, generic CSV, npy, npz and "
-                                "Parquet readers take it)",
-                                data={"norm": gm, "looks_like": unit}))
-    if len(acc) == 3 and ws.shape[0] >= 100:
-        bm, _ = _blocks_from_windows(ws[:, acc], wref[acc], L, 100)
-        g = np.linalg.norm(bm, axis=1)
-        if np.all(g > (0.0 if unit else 1.0)):  # a direction needs gravity; in g units it is ~1
-            u = bm / g[:, None]
-            tilt = float(np.degrees(np.arccos(np.clip((u @ u.T).min(), -1.0, 1.0))))  # widest pair of blocks
-            gm = float(np.median(g))
-            checks.append(Check("gravity", "info", f"mean specific force {gm:.5g} m/s^2 ({gm / units.G0:.4g} g)",
-                                data={"norm": gm}))
-            if tilt > 1.0:
-                checks.append(_tilt_or_drift(bm, u, tilt))
+    _static_checks(ws, wq, wref, L, rate, want, checks, ch_checks)
     if rec.temp is not None and np.isfinite(rec.temp).any():
         tt = rec.temp[np.isfinite(rec.temp)]
-        span = float(tt.max() - tt.min())
-        sev = "warning" if span > 2.0 else "info"
-        extra = ": bias follows temperature, so expect extra random walk / ramp" if span > 2.0 else ""
-        checks.append(Check("temperature", sev, f"temperature {tt.min():.4g} to {tt.max():.4g} degC{extra}",
-                            data={"min": float(tt.min()), "max": float(tt.max())}))
+        checks.append(_temperature_check(float(tt.min()), float(tt.max())))
     # quantization and spectral lines
-    qsteps, lines = {}, {}
-    all_lines = spectral_lines(rec.data, rate)
     filled_here = None if interpolated is None else interpolated[a:b]
-    for j, c in enumerate(want):
-        x = rec.data[:, j]
-        sensor = sensor_of(c)
-        # the step of the sensor's own readings: interpolated samples lie between its levels
-        q = quantization_step(x if filled_here is None or not filled_here.any() else x[~filled_here])
-        qsteps[c] = q
-        if q is not None:
-            nq = q / np.sqrt(12.0 * rate)
-            ch_checks[c].append(Check(
-                "quantization", "info",
-                f"output quantised in steps of {q:.4g} {'rad/s' if sensor == 'gyro' else 'm/s^2'} "
-                f"({units.rate_to_human(sensor, q):.4g} {units.rate_unit(sensor)}); rounding adds white noise "
-                f"of {nq:.3g} {'rad/s/sqrt(Hz)' if sensor == 'gyro' else 'm/s^2/sqrt(Hz)'} to N",
-                c, {"step": q, "white_noise_added": nq}))
-        ls = all_lines[j]
-        lines[c] = ls
-        if ls:
-            desc = ", ".join(
-                f"{d['f_hz']:.4g} Hz ({units.rate_to_human(sensor, d['amplitude']):.3g} {units.rate_unit(sensor)} amplitude)"
-                for d in ls[:3])
-            ch_checks[c].append(Check("periodic", "warning",
-                                      f"periodic disturbance: spectral line(s) at {desc}; fitted as extra terms so they do not bias B",
-                                      c, {"lines": ls}))
-    gyr = [j for j, c in enumerate(want) if sensor_of(c) == "gyro"]
-    if len(gyr) == 3 and ws.shape[0] >= 16:
-        means = ws[:, gyr] / L + wref[gyr]
-        checks.append(_gyro_units_check(gyro_unit_evidence(means, [qsteps[want[j]] for j in gyr], L / rate)))
+    qsteps, lines = _sample_checks(rec.data, filled_here, rate, want, ch_checks)
+    gyro = _gyro_check(ws, wref, L, rate, want, qsteps)
+    if gyro is not None:
+        checks.append(gyro)
     return Prepared(rec, rate, checks, ch_checks, lines, qsteps, _input_rows(src, a, b), warm,
                     0 if filled_here is None else int(filled_here.sum()))
