@@ -502,6 +502,10 @@ def analyze_path(path, format=None, *, progress=None, calibration=None, read_opt
     ``{"topic": "/imu0"}`` for a bag, the column map and units of ``generic-csv``); ``options`` to
     :func:`analyze`. With ``by_temperature={...}`` (the options of
     :func:`imunoise.analysis.thermal.analyze_by_temperature`) the result is ``imunoise.thermal/1``.
+    ``memory_limit`` (bytes or a size such as ``"1G"``; default half the available memory,
+    :mod:`imunoise.analysis.budget`): where the in-memory analysis would need more, a Parquet,
+    ``.npy`` or imunoise CSV file is analysed in blocks (:func:`analyze_chunked`: the same
+    document); ``"engine"`` in the result says which path ran and why.
     """
     from imunoise.analysis import io
 
@@ -517,7 +521,73 @@ def analyze_path(path, format=None, *, progress=None, calibration=None, read_opt
         warm.join()
 
 
+def _chunked_path(path, format, io, ropts, options):
+    """The recording read in blocks where the in-memory path would exceed the memory budget
+    (``memory_limit``, :mod:`imunoise.analysis.budget`): ``(Chunked or None, engine note)``."""
+    from imunoise.analysis import budget
+    from imunoise.analysis.io.chunks import CHUNKED, open_chunks, size_of
+
+    limit = budget.resolve(options.pop("memory_limit", None))
+    note = {"memory_limit_bytes": int(limit)}
+    fmt = format or io.detect(path)
+    if fmt not in CHUNKED:
+        return None, dict(note, path="in_memory", reason=f"{fmt} is read whole (the chunked path reads "
+                                                         f"{', '.join(CHUNKED)})")
+    rows, channels = size_of(path, fmt)
+    need = budget.in_memory_bytes(rows, channels)
+    note["in_memory_estimate_bytes"] = int(need)
+    if need <= limit:
+        return None, dict(note, path="in_memory")
+    if options.get("by_temperature") is not None:
+        return None, dict(note, path="in_memory", reason="the analysis by temperature reads the recording whole")
+    opts = {k: v for k, v in ropts.items() if k != "progress"}
+    return open_chunks(path, fmt, **opts), dict(note, path="chunked", reason=(
+        f"the in-memory analysis would need about {budget.describe(need)}, over the limit of "
+        f"{budget.describe(limit)}: read in blocks"))
+
+
+def _calibrated(chunked, calibration):
+    """``chunked`` with each block corrected by the calibration file (row by row, as for the whole)."""
+    import warnings
+
+    from imunoise.analysis import calibration as cal
+    from imunoise.analysis.io.chunks import Chunked
+
+    c = cal.load(calibration)
+
+    def blocks():
+        for k, b in enumerate(chunked()):
+            with warnings.catch_warnings():
+                if k:  # a note (no temperature column, say) once, not once a block
+                    warnings.simplefilter("ignore")
+                yield cal.apply(b, c)
+
+    return Chunked(chunked.path, chunked.format, chunked.channels, chunked.rows, blocks)
+
+
 def _analyze_path(path, format, io, ropts, progress, calibration, options):
+    chunked, engine = _chunked_path(path, format, io, ropts, options)
+    if chunked is not None:
+        if calibration is not None:
+            chunked = _calibrated(chunked, calibration)
+
+        def sub_c(frac, msg):
+            if progress is not None:
+                progress(0.05 + 0.95 * frac, msg)
+
+        doc = analyze_chunked(chunked, progress=sub_c if progress is not None else None, **options)
+        if not doc.get("source"):
+            doc["source"] = str(path)
+        if calibration is not None:
+            doc["calibration"] = str(calibration)
+        doc["engine"] = engine
+        return doc
+    doc = _analyze_path_memory(path, format, io, ropts, progress, calibration, options)
+    doc["engine"] = engine
+    return doc
+
+
+def _analyze_path_memory(path, format, io, ropts, progress, calibration, options):
     rec = io.read(path, format, **ropts)
     if calibration is not None:
         try:

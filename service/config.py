@@ -54,6 +54,10 @@ class Settings(BaseSettings):
                                                           "latency while a long analysis takes the cores; 0 = none.")
     live_interval_s: float = Field(60.0, gt=0, le=3600, description="A recording's live analysis (GET "
                                    "/api/v1/runs/{id}/live, stop rules) is refreshed this often, in s.")
+    memory_limit: str | None = Field(None, description="Memory one analysis may take (e.g. 4G; default half the "
+                                     "memory available when it starts): a longer Parquet, .npy or imunoise CSV "
+                                     "recording is analysed in blocks, in bounded memory (also `imunoise analyze`'s "
+                                     "default for --memory-limit).")
     scheduler: bool = Field(True, description="Run the schedules (APScheduler) in this service process.")
     timezone: str | None = Field(None, description="Time zone of schedules (IANA name); default: the machine's.")
     log_level: str = Field("info", description="uvicorn / service log level.")

@@ -235,6 +235,8 @@ def execute_analysis(analysis_id: int) -> str:
         options = pipeline_options(options)
         pipeline = load("pipeline")
         beat.report(0.0, "analysing")
+        # IMUNOISE_MEMORY_LIMIT: a recording whose in-memory analysis needs more is read in blocks
+        options.setdefault("memory_limit", settings.memory_limit)
         result = pipeline.analyze_path(str(path), fmt, progress=lambda f, msg: beat.report(f, scrub(str(msg))), **options)
         result = _scrub_all(json.loads(dump_result(result)))
         if not result.get("source"):

@@ -132,4 +132,30 @@ def _csv(path, opts) -> Chunked:
     return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks)
 
 
-__all__ = ["open_chunks", "Chunked", "CHUNKED"]
+def size_of(path, format: str) -> tuple[int, int]:
+    """``(rows, channels)`` of a file the chunked reader reads, from its header where it has one
+    (Parquet's footer, the ``.npy`` header), else estimated from the file's size and its first
+    lines (CSV): what the memory budget weighs, before any sample is read."""
+    import os
+
+    if format == "parquet":
+        import pyarrow.parquet as pq
+
+        md = pq.read_metadata(str(path))
+        names = set(md.schema.to_arrow_schema().names)
+        return int(md.num_rows), max(1, len(names - {"t", "time", "timestamp", "temp"}))
+    if format == "npy":
+        arr = np.load(str(path), mmap_mode="r")
+        shape = arr.shape
+        return int(shape[0]), int(shape[1]) - 1 if len(shape) == 2 and shape[1] > 1 else 1
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(1 << 16)
+    lines = [ln for ln in head.split(b"\n")[1:-1] if ln and not ln.startswith(b"#")]
+    if not lines:
+        return 0, 1
+    per = sum(len(ln) + 1 for ln in lines) / len(lines)
+    return int(size / per), max(1, lines[-1].count(b",") - 1)
+
+
+__all__ = ["open_chunks", "Chunked", "CHUNKED", "size_of"]

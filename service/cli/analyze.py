@@ -42,6 +42,11 @@ def register(sub) -> None:
                         "written beside the report and referenced), or the URL or relative path of a plotly.min.js")
     p.add_argument("--calibration", metavar="CAL.json", help="apply this calibration before analysing")
     p.add_argument("--trim-warmup", action="store_true", help="drop a detected warm-up transient at the start")
+    p.add_argument("--memory-limit", metavar="SIZE", default=None,
+                   help="memory the analysis may take, e.g. 1G, 512M (default: IMUNOISE_MEMORY_LIMIT, else half the "
+                        "memory available when it starts). A Parquet, .npy or imunoise CSV recording whose in-memory "
+                        "analysis would need more is read in blocks: the same results in bounded memory (about "
+                        "600 MiB whatever its length)")
     p.add_argument("--channels", help="comma-separated channels to analyse, e.g. gx,gy,gz (default all)")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar")
     p.add_argument("--topic", metavar="NAME",
@@ -255,6 +260,11 @@ def run(args) -> int:
         if v is not None and not v.strip():  # an empty value was skipped as if not given
             raise ValueError(f"{flag} needs a value ({'a format name' if flag == '--format' else 'a file name'}), not {v!r}")
     read_options = _reader_options(args)  # a bad -O fails before any work
+    from imunoise.analysis import budget
+    from imunoise.service.config import settings
+
+    memory_limit = args.memory_limit if args.memory_limit is not None else settings.memory_limit
+    budget.resolve(memory_limit)  # a bad size fails before any work
     thermal = _thermal_options(args)
     if not os.path.exists(args.file):
         raise InputError(args.file, "no such file or directory")
@@ -268,7 +278,8 @@ def run(args) -> int:
     try:
         extra = {} if thermal is None else {"by_temperature": thermal}
         doc = analyze_path(args.file, args.format, progress=cb, calibration=args.calibration,
-                           read_options=read_options, trim_warmup=args.trim_warmup, channels=args.channels, **extra)
+                           read_options=read_options, trim_warmup=args.trim_warmup, channels=args.channels,
+                           memory_limit=memory_limit, **extra)
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,260 @@
+"""The bounded-memory path (issue #23) equals the in-memory one.
+
+The data checks of a recording read in blocks (analysis/noise/chunked.py) against
+``checks.prepare`` of the whole recording, finding for finding, on recordings with every kind of
+trouble the checks look for (gaps filled and not, duplicates, repeated times, backward steps, NaN,
+rails, a full scale, warm-up, spectral lines, quantisation), block sizes that split the 1 s
+windows, and both memory layouts; then whole documents of ``analyze_path`` forced down both
+paths by the memory limit, on each format the chunked reader reads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imunoise.analysis.errors import ImunoiseError
+from imunoise.analysis.io.chunks import Chunked
+from imunoise.analysis.noise import checks as C
+from imunoise.analysis.noise.chunked import prepare_chunked
+from imunoise.analysis.types import Recording
+
+SIX = ("gx", "gy", "gz", "ax", "ay", "az")
+
+
+def _chunked(rec: Recording, rows: int) -> Chunked:
+    n = len(rec)
+
+    def blocks():
+        for a in range(0, n, rows):
+            b = min(n, a + rows)
+            yield Recording(rec.t[a:b], rec.data[a:b], rec.channels, None if rec.temp is None else rec.temp[a:b],
+                            rec.source, dict(rec.meta))
+
+    return Chunked("mem", "mem", rec.channels, n, blocks)
+
+
+def _same(rec: Recording, rows: int, **kw) -> None:
+    """Both paths find the same, or refuse with the same message."""
+    try:
+        p = C.prepare(rec, **kw)
+    except ImunoiseError as e:
+        with pytest.raises(ImunoiseError) as got:
+            prepare_chunked(_chunked(rec, rows), **kw)
+        assert str(got.value) == str(e)
+        return
+    q = prepare_chunked(_chunked(rec, rows), **kw)
+    q.finish()
+    assert [c.as_dict() for c in q.checks] == [c.as_dict() for c in p.checks]
+    assert {c: [x.as_dict() for x in v] for c, v in q.channel_checks.items()} == \
+        {c: [x.as_dict() for x in v] for c, v in p.channel_checks.items()}
+    assert (q.stretch, q.n, q.interpolated, q.rate_hz) == (p.stretch, len(p.recording), p.interpolated, p.rate_hz)
+    assert q.quant_step == p.quant_step and q.lines == p.lines and q.warmup_s == p.warmup_s
+    assert q.t0 == float(p.recording.t[0])
+    blocks = list(q.rows(size=50_000))
+    got = np.concatenate([b[1] for b in blocks])
+    np.testing.assert_array_equal(got, p.recording.data)
+    np.testing.assert_array_equal(np.concatenate([b[0] for b in blocks]), p.recording.t)
+    if p.recording.temp is not None:
+        np.testing.assert_array_equal(np.concatenate([b[2] for b in blocks]), p.recording.temp)
+
+
+def _base(n: int, rate: float, seed: int, *, quant=None, line=None, warm=False, layout="F", temp=True):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate + 1000.0
+    x = rng.normal(size=(n, 6)) * np.array([2e-3, 2e-3, 2e-3, 5e-3, 5e-3, 5e-3])
+    x += np.cumsum(rng.normal(size=(n, 6)), axis=0) * 1e-6
+    x[:, 5] += 9.81
+    if warm:
+        x[:, :3] += 0.05 * np.exp(-(t - t[0]) / 30.0)[:, None]
+    if line is not None:
+        x += 3e-3 * np.sin(2 * np.pi * line * t)[:, None]
+    if quant is not None:
+        x = np.round(x / quant) * quant
+    data = np.asfortranarray(x) if layout == "F" else np.ascontiguousarray(x)
+    tp = 25.0 + 2.5 * (t - t[0]) / (t[-1] - t[0]) if temp else None
+    return t, data, tp
+
+
+def _messy(t, data, tp, rng, *, gaps=5, big_gap=False, dups=2, conflicts=1, nans=2, back=False, rail=None):
+    n = len(t)
+    keep = np.ones(n, dtype=bool)
+    for a in rng.choice(np.arange(1000, n - 1000), size=gaps, replace=False):
+        keep[a:a + int(rng.integers(1, 6))] = False
+    if big_gap:
+        keep[n // 3:n // 3 + 4000] = False
+    t, data = t[keep], data[keep]
+    tp = None if tp is None else tp[keep]
+    for _ in range(dups):
+        i = int(rng.integers(10, len(t) - 10))
+        t, data = np.insert(t, i, t[i - 1]), np.insert(data, i, data[i - 1], axis=0)
+        tp = None if tp is None else np.insert(tp, i, tp[i - 1])
+    for _ in range(conflicts):
+        i = int(rng.integers(10, len(t) - 10))
+        t, data = np.insert(t, i, t[i - 1]), np.insert(data, i, data[i - 1] + 1e-3, axis=0)
+        tp = None if tp is None else np.insert(tp, i, tp[i - 1])
+    data = np.asfortranarray(data)
+    for _ in range(nans):
+        data[int(rng.integers(0, len(t))), int(rng.integers(0, 6))] = np.nan
+    if back:
+        i = int(rng.integers(len(t) // 2, len(t) - 10))
+        t = t.copy()
+        t[i] = t[i - 2]
+    if rail is not None:
+        j, i = rail
+        data[i:i + 4, j] = np.nanmax(data[:, j])
+    return t, data, tp
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_chunked_checks_find_what_prepare_finds(seed):
+    rng = np.random.default_rng(100 + seed)
+    rate = [100.0, 200.0, 400.0, 1000.0][seed % 4]
+    n = int(rng.integers(60_000, 160_000))
+    t, data, tp = _base(n, rate, seed, quant=2e-3 if seed % 3 == 0 else None, line=37.0 if seed % 2 else None,
+                        warm=seed % 4 == 1, layout="F" if seed % 5 else "C", temp=seed % 6 != 5)
+    t, data, tp = _messy(t, data, tp, rng, gaps=int(rng.integers(0, 8)), big_gap=seed % 4 == 2,
+                         dups=int(rng.integers(0, 3)), conflicts=int(seed % 3 == 1), nans=int(rng.integers(0, 3)),
+                         back=seed % 7 == 3, rail=(1, n // 2) if seed % 3 == 0 else None)
+    if seed % 5 == 0:
+        data = np.ascontiguousarray(data)
+    rec = Recording(t, data, SIX, tp, "s", {})
+    rows = int(rng.integers(7_000, 70_000))  # never a whole number of 1 s windows
+    _same(rec, rows, trim_warmup=bool(seed % 2))
+    if seed % 3 == 0:
+        _same(rec, rows, channels="gy,az", full_scale={"gy": 4e-3})
+
+
+def test_many_gaps_are_not_filled_and_few_samples_are_refused_alike():
+    t, data, tp = _base(40_000, 200.0, 3)
+    keep = np.ones(len(t), dtype=bool)
+    keep[np.arange(100, 39_000, 40)] = False  # 2.5 % lost one by one: over FILL_FRACTION? no: 975 of 40000
+    keep[np.arange(120, 39_000, 41)] = False  # now about 5 %: not filled, split at every gap
+    _same(Recording(t[keep], data[keep], SIX, tp[keep], "s", {}), 5_000)
+    _same(Recording(t[:200], data[:200], SIX, None, "s", {}), 64)
+    tn = t.copy()
+    tn[7] = np.nan
+    _same(Recording(tn, data, SIX, None, "s", {}), 5_000)
+    _same(Recording(np.full(3000, 5.0), data[:3000], SIX, None, "s", {}), 1000)
+
+
+def test_one_channel_float32_and_the_stretch_in_input_rows():
+    t, data, _ = _base(30_000, 100.0, 5)
+    x = data[:, :1].astype(np.float32)
+    _same(Recording(t, x, ("gx",), None, "s", {}), 4_321)
+    rng = np.random.default_rng(9)
+    t2, d2, tp2 = _messy(t, data, None, rng, gaps=3, dups=2, conflicts=0, nans=1)
+    q = prepare_chunked(_chunked(Recording(t2, d2, SIX, None, "s", {}), 3_000))
+    p = C.prepare(Recording(t2, d2, SIX, None, "s", {}))
+    assert q.stretch == p.stretch and q.interpolated == p.interpolated > 0
+
+
+# --------------------------------------------------------------------------- whole documents
+
+
+def _strip(doc):
+    doc = dict(doc)
+    for k in ("created", "engine"):
+        doc.pop(k, None)
+    return doc
+
+
+def _close(a, b, path=""):
+    """Equal, floats within 1e-12 relative (the sums of squares add in another order)."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}/{k}")
+    elif isinstance(a, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == b or abs(a - b) <= 1e-12 * max(abs(a), abs(b)), (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
+@pytest.fixture(scope="module")
+def messy_recording():
+    rng = np.random.default_rng(77)
+    t, data, tp = _base(300_000, 200.0, 77, line=23.0, warm=True)
+    t, data, tp = _messy(t, data, tp, rng, gaps=6, dups=1, conflicts=0, nans=0)
+    data[len(t) - 5000, 2] = np.nan  # near the end: the stretch keeps the warm-up at its start
+    return Recording(t, data, SIX, tp, "", {})
+
+
+@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "csv"])
+def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, how):
+    from imunoise.analysis import io
+    from imunoise.analysis.pipeline import analyze_path
+
+    rec = messy_recording
+    if how == "imunoise-parquet":
+        from imunoise.analysis.io import parquet
+
+        path = tmp_path / "r.parquet"
+        parquet.write(rec, path, row_group_size=70_001)
+    elif how == "pandas-parquet":
+        import pandas as pd
+
+        path = tmp_path / "p.parquet"
+        pd.DataFrame({"t": rec.t, **{c: rec.data[:, j] for j, c in enumerate(SIX)}, "temp": rec.temp}).to_parquet(
+            path, row_group_size=65_536)
+    else:
+        path = tmp_path / f"r.{how}"
+        io.write(rec, path, how)
+    if how == "csv":  # pieces of 1 MiB of text, so that there are several
+        import imunoise.analysis.io._fastcsv as fc
+
+        old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 20
+    try:
+        mem = analyze_path(str(path), trim_warmup=True, memory_limit="64G")
+        blk = analyze_path(str(path), trim_warmup=True, memory_limit=1)
+    finally:
+        if how == "csv":
+            fc.PIECE_BYTES = old
+    assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked"
+    assert "over the limit" in blk["engine"]["reason"]
+    codes = {c["code"] for c in mem["checks"]} | {c["code"] for ch in mem["channels"].values() for c in ch["checks"]}
+    assert {"gaps_filled", "duplicates", "nan", "warmup", "warmup_trimmed", "periodic", "temperature"} <= codes
+    _close(_strip(blk), _strip(mem))
+
+
+def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
+    """Peak RSS of the chunked path does not grow with the recording: four times the rows, the
+    same peak within 40 MB, where the in-memory analysis grows by the samples' size (~170 MB)."""
+    import json
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rng = np.random.default_rng(1)
+    paths = {}
+    for n in (1_000_000, 4_000_000):
+        cols = {"t": np.arange(n) / 1000.0}
+        for j, c in enumerate(SIX):
+            cols[c] = rng.normal(size=n) * 1e-3 + (9.81 if c == "az" else 0.0)
+        paths[n] = tmp_path / f"r{n}.parquet"
+        pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
+    code = ("import json, resource, sys\n"
+            "from imunoise.analysis.pipeline import analyze_path\n"
+            "d = analyze_path(sys.argv[1], memory_limit=sys.argv[2])\n"
+            "print(json.dumps({'path': d['engine']['path'], 'samples': d['samples'],"
+            " 'peak': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))\n")
+
+    def run(path, limit):
+        out = subprocess.run([sys.executable, "-c", code, str(path), limit], capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    small, big = run(paths[1_000_000], "1M"), run(paths[4_000_000], "1M")
+    assert small["path"] == big["path"] == "chunked" and big["samples"] == 4_000_000
+    assert big["peak"] - small["peak"] < 40e6, (small, big)
+    from imunoise.analysis.budget import CHUNKED_BYTES
+
+    assert big["peak"] < CHUNKED_BYTES
+    mem = run(paths[4_000_000], "64G")
+    assert mem["path"] == "in_memory" and mem["peak"] - big["peak"] > 0  # the data alone is 192 MB
