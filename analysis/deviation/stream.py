@@ -315,7 +315,7 @@ def _rn(col: Column, m: int, window: int) -> float:
 
 
 def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="octave", confidence: float = 0.683,
-                 *, spool_dir=None, window: int = WINDOW, progress=None) -> DeviationResult:
+                 *, spool_dir=None, window: int | None = None, progress=None) -> DeviationResult:
     """Overlapping Allan deviation of rate samples read in chunks (module docstring).
 
     Parameters
@@ -330,8 +330,8 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
     spool_dir : path, optional
         Where the phase spool goes (8 bytes per sample and channel; default the system's
         temporary directory).
-    window : int
-        Phase points per window of the sums (a multiple of 16384; memory about 8 x 3 x window
+    window : int, optional
+        Phase points per window of the sums (default :data:`WINDOW`; a multiple of 16384; memory about 8 x 3 x window
         bytes for the long factors).
     progress : callable(fraction, message), optional
 
@@ -347,6 +347,7 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
     confidence = float(confidence)
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be between 0 and 1, got {confidence!r}")
+    window = WINDOW if window is None else window  # the module's, read now (tests shrink it)
     window = max(_LAG1_BLOCK, int(window) // _LAG1_BLOCK * _LAG1_BLOCK)
     prog = progress or (lambda f, msg: None)
     prog(0.0, "means")
@@ -514,10 +515,11 @@ def _from_b1(col: Column, m, n_terms, window) -> int:
 LONG_WINDOW = 1 << 20
 
 
-def _long_sums(col: Column, ms: np.ndarray, window: int = LONG_WINDOW) -> np.ndarray:
+def _long_sums(col: Column, ms: np.ndarray, window: int | None = None) -> np.ndarray:
     """S(m) = sum_{i < N - 2m} ((x[i+2m] - x[i+m]) - (x[i+m] - x[i]))^2 for the long factors ms,
     window by window of i: the windows at the distinct offsets 0, m, 2m (octave factors share
     them: 2m is the next factor's m) are each read once and used by every factor that needs them."""
+    window = LONG_WINDOW if window is None else int(window)  # the module's, read now (tests shrink it)
     N = len(col)
     ms = [int(v) for v in ms]
     offs = sorted({0, *ms, *(2 * m for m in ms)})

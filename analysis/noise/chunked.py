@@ -101,7 +101,8 @@ class _Blocks:
     whatever is left), in the memory order of the rows read (a block's columns contiguous where
     the reader gives them so: the kernels then take the same path as on the whole column)."""
 
-    def __init__(self, align: int, size: int = BLOCK_ROWS):
+    def __init__(self, align: int, size: int | None = None):
+        size = BLOCK_ROWS if size is None else size  # the module's, read now (tests shrink it)
         self.align = max(1, int(align))
         self.size = max(self.align, size // self.align * self.align)
         self.parts: list = []
@@ -154,7 +155,7 @@ class _Blocks:
 
 
 def _read(chunked, idx, rows: _Rows | None, *, start: int = 0, stop: int | None = None, align: int = 1,
-          need_data: bool = True, size: int = BLOCK_ROWS) -> Iterator[tuple]:
+          need_data: bool = True, size: int | None = None) -> Iterator[tuple]:
     """``(t, data, temp, filled)`` blocks of the rows ``start:stop`` analysed: the rows read, the
     channels ``idx`` (float64), duplicates dropped and short gaps filled as ``rows`` says (None:
     the rows as read), blocked on whole ``align``-row windows from ``start``."""
@@ -422,7 +423,7 @@ class ChunkedPrepared:
     def n(self) -> int:
         return self.stop - self.start
 
-    def rows(self, size: int = BLOCK_ROWS) -> Iterator[tuple]:
+    def rows(self, size: int | None = None) -> Iterator[tuple]:
         """``(t, data, temp, filled)`` blocks of the stretch, in order."""
         return _read(self.chunked, self.idx, self.plan, start=self.start, stop=self.stop, size=size)
 

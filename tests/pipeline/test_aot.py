@@ -62,7 +62,7 @@ _CASES = """
         p = f"{sys.argv[2]}/r.{ext}"
         io.write(rec, p)
         d = analyze_path(p)
-        d.pop("created"); d.pop("source")
+        d.pop("created"); d.pop("source"); d.pop("engine")  # engine: the budget, from the free memory
         out[ext] = d
     out["numba_after_analyze"] = "numba" in sys.modules
     from imunoise import analysis

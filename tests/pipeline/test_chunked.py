@@ -222,8 +222,9 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
 
 
 def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
-    """Peak RSS of the chunked path does not grow with the recording: four times the rows, the
-    same peak within 40 MB, where the in-memory analysis grows by the samples' size (~170 MB)."""
+    """Peak RSS of the chunked path does not grow with the recording: six times the rows (240 MB
+    more samples), the same peak within 50 MB (the allocator's own scatter, ~20 MB, measured
+    from 1e6 to 1.2e7 rows), where the in-memory analysis's grows by the samples' size."""
     import json
     import subprocess
     import sys
@@ -233,28 +234,39 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
 
     rng = np.random.default_rng(1)
     paths = {}
-    for n in (1_000_000, 4_000_000):
+    for n in (1_000_000, 6_000_000):
         cols = {"t": np.arange(n) / 1000.0}
         for j, c in enumerate(SIX):
             cols[c] = rng.normal(size=n) * 1e-3 + (9.81 if c == "az" else 0.0)
         paths[n] = tmp_path / f"r{n}.parquet"
         pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
-    code = ("import json, resource, sys\n"
+    # VmHWM, this process image's own peak (ru_maxrss keeps the forking parent's across exec)
+    code = ("import json, sys\n"
+            "def peak():\n"
+            "    for line in open('/proc/self/status'):\n"
+            "        if line.startswith('VmHWM:'):\n"
+            "            return int(line.split()[1]) * 1024\n"
             "from imunoise.analysis.pipeline import analyze_path\n"
+            "from imunoise.analysis.deviation import stream\n"
+            "from imunoise.analysis.noise import chunked\n"
+            # the engine's buffers (fixed, ~0.4 GB at their defaults, reached from 5e6 rows up) made
+            # small, so that recordings of a test's size are past them
+            "stream.WINDOW, stream.LONG_WINDOW, chunked.BLOCK_ROWS = 1 << 16, 1 << 16, 1 << 16\n"
             "d = analyze_path(sys.argv[1], memory_limit=sys.argv[2])\n"
             "print(json.dumps({'path': d['engine']['path'], 'samples': d['samples'],"
-            " 'peak': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))\n")
+            " 'peak': peak()}))\n")
 
     def run(path, limit):
         out = subprocess.run([sys.executable, "-c", code, str(path), limit], capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout.strip().splitlines()[-1])
 
-    small, big = run(paths[1_000_000], "1M"), run(paths[4_000_000], "1M")
-    assert small["path"] == big["path"] == "chunked" and big["samples"] == 4_000_000
-    assert big["peak"] - small["peak"] < 40e6, (small, big)
+    small, big = run(paths[1_000_000], "1M"), run(paths[6_000_000], "1M")
+    assert small["path"] == big["path"] == "chunked" and big["samples"] == 6_000_000
+    assert big["peak"] - small["peak"] < 50e6, (small, big)
     from imunoise.analysis.budget import CHUNKED_BYTES
 
-    assert big["peak"] < CHUNKED_BYTES
-    mem = run(paths[4_000_000], "64G")
-    assert mem["path"] == "in_memory" and mem["peak"] - big["peak"] > 0  # the data alone is 192 MB
+    assert big["peak"] < CHUNKED_BYTES, (small, big)
+    mem = run(paths[6_000_000], "64G")
+    mem_small = run(paths[1_000_000], "64G")
+    assert mem["path"] == "in_memory" and mem["peak"] - mem_small["peak"] > 240e6, (mem_small, mem)
