@@ -428,14 +428,14 @@ class ChunkedPrepared:
         return _read(self.chunked, self.idx, self.plan, start=self.start, stop=self.stop, size=size)
 
     def source(self) -> Callable[[], Iterator[np.ndarray]]:
-        """The stretch's samples for :func:`imunoise.analysis.deviation.stream.stream_oadev` (C
-        order blocks); its first read also makes the temperature, quantisation and spectral
+        """The stretch's samples for :func:`imunoise.analysis.deviation.stream.stream_oadev`
+        (blocks in the reader's memory order); its first read also makes the temperature, quantisation and spectral
         checks (the first rows and the temperature range are taken as they pass)."""
 
         def gen():
             if self._done:
                 for t, d, tp, f in self.rows():
-                    yield np.ascontiguousarray(d)
+                    yield d
                 return
             head_d, head_f, n_head, n_real = [], [], 0, 0
             tlo, thi, first = np.inf, -np.inf, True
@@ -452,7 +452,7 @@ class ChunkedPrepared:
                     ok = tp[np.isfinite(tp)]
                     if ok.size:
                         tlo, thi = min(tlo, float(ok.min())), max(thi, float(ok.max()))
-                yield np.ascontiguousarray(d)
+                yield d  # as read: columns contiguous from Parquet, what the engine's kernels take as is
             self._finish(np.concatenate(head_d), np.concatenate(head_f), tlo, thi)
 
         return gen
