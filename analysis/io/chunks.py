@@ -14,7 +14,9 @@ with, twice or more (sequential reads, never random ones).
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, 128 MiB of text each),
   the time checked across pieces with the file's line numbers.
 
-Other formats are not chunked yet (:func:`open_chunks` says so); run directories are next.
+Other formats are not chunked yet (:func:`open_chunks` says so; ``imunoise analyze`` reads them
+whole, and says so in the document's ``engine``); run directories are next (their reader sorts a
+run whose files overlap in time, which needs the whole run).
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from imunoise.service.baselines import compare, thresholds_of
@@ -291,6 +292,19 @@ print(json.dumps(out))
     assert out["errors"][1] and root not in out["errors"][1] and "runs/tiny/tiny.csv" in out["errors"][1], out["errors"]
     assert root not in out["result"]
     assert json.loads(out["result"])["source"] == "runs/a/a.csv"
+    # IMUNOISE_MEMORY_LIMIT: the job reads the recording in blocks (issue #23), to the same result
+    env.update(IMUNOISE_DATA_DIR=str(tmp_path / "data2"), IMUNOISE_MEMORY_LIMIT="1")
+    p = subprocess.run([sys.executable, "-c", code, str(csv_small)], capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr[-3000:]
+    out2 = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out2["states"] == ["done", "failed"], out2["errors"]
+    mem, blk = json.loads(out["result"]), json.loads(out2["result"])
+    assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked"
+    assert blk["checks"] == mem["checks"] and blk["samples"] == mem["samples"]
+    for c in mem["channels"]:
+        assert {t: v["status"] for t, v in blk["channels"][c]["terms"].items()} == \
+            {t: v["status"] for t, v in mem["channels"][c]["terms"].items()}
+        np.testing.assert_allclose(blk["channels"][c]["adev"], mem["channels"][c]["adev"], rtol=1e-12)
 
 
 def test_scrub_takes_the_data_dir_out_of_paths(monkeypatch, tmp_path):
