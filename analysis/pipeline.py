@@ -360,7 +360,8 @@ def analyze_chunked(chunked, *, progress=None, spool_dir=None, **options) -> dic
     pre = _prefetch(n + 1, rate, options)
     try:
         res = stream_oadev(prep.source(), rate, options.get("taus", "octave"), confidence=CONFIDENCE,
-                           spool_dir=spool_dir, progress=lambda f, msg: prog(0.15 + 0.45 * f, msg))
+                           spool_dir=spool_dir, progress=lambda f, msg: prog(0.15 + 0.45 * f, msg),
+                           means=prep.means)  # from the checks' read where the stretch is every row
     except ValueError as e:
         raise ImunoiseError(f"cannot compute the Allan deviation: {e}") from None
     finally:

@@ -198,31 +198,87 @@ def _pool(k: int):
     return ThreadPoolExecutor(max(1, min(k, default_workers())))
 
 
+class MeanSums:
+    """The batch engine's compensated means of ``k`` channels, from chunks added in order (the
+    double-double sums of the 64-sample blocks counted from the first sample, added exactly):
+    what :func:`stream_oadev`'s first read computes, for a caller that reads the series anyway
+    (the chunked data checks) and passes ``means=`` instead."""
+
+    def __init__(self, k: int, block: int | None = None):
+        self.k = int(k)
+        self.block = _PHASE_BLOCK if block is None else int(block)
+        self.parts = [[] for _ in range(self.k)]
+        self.n = 0
+        self.bad = 0
+        self._carry = None
+        self._zero = np.zeros(self.k)
+        self._pool = None
+
+    def add(self, ch: np.ndarray) -> None:
+        ch = np.asarray(ch, dtype=np.float64)
+        if ch.ndim == 1:
+            ch = ch[:, None]
+        if self._carry is not None and self._carry.shape[0]:  # the block the last chunk began: its rows only
+            r = min((-self._carry.shape[0]) % self.block, ch.shape[0])
+            self._carry = np.concatenate([self._carry, ch[:r]])
+            ch = ch[r:]
+            if self._carry.shape[0] % self.block:
+                return
+            self._sums(self._carry)
+            self._carry = None
+        cut = ch.shape[0] // self.block * self.block
+        if cut:
+            self._sums(ch[:cut])
+        self._carry = ch[cut:]
+
+    def _sums(self, ch: np.ndarray) -> None:
+        k = self.k
+        if k > 1 and ch.strides[0] != ch.itemsize:
+            # rows together (a C-ordered chunk): all channels from one read, the batch
+            # engine's row-chunk kernel (the same 64-sample blocks, so the same sums)
+            o = np.zeros((k, 3))
+            _nb_phase.chunk_sums(ch, 0, ch.shape[0], self._zero, o)
+            sums = [tuple(o[c]) for c in range(k)]
+        else:
+            if self._pool is None:
+                self._pool = _pool(k)
+            sums = list(self._pool.map(lambda c: _nb_phase.chunk_sums1(ch[:, c], 0, ch.shape[0], 0.0), range(k)))
+        for c, (hi, lo, bad) in enumerate(sums):
+            if bad and not self.bad:  # the first channel's count, as the batch engine reports it
+                self.bad = int(bad)
+            self.parts[c] += [hi, lo]
+        self.n += ch.shape[0]
+
+    def close(self) -> None:
+        """Stop the channel threads (:meth:`result` does)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def result(self) -> tuple[int, np.ndarray]:
+        """``(n, means)``; ValueError for NaN or too few samples, as the batch engine says."""
+        if self._carry is not None and self._carry.shape[0]:
+            self._sums(self._carry)
+            self._carry = None
+        self.close()
+        if self.bad:
+            raise ValueError(f"data contains {self.bad} NaN or infinite value(s); remove or split the "
+                             "record at them first")
+        if self.n < 3:
+            raise ValueError(f"data too short: {self.n} freq samples, need at least 3 for a deviation")
+        return self.n, np.array([math.fsum(p) / self.n for p in self.parts])
+
+
 def _means(source, block):
     """(n, k, means, 1-D?): the batch engine's compensated means, from one read."""
     k, one_d, it = _first(source)
-    parts = [[] for _ in range(k)]
-    n = 0
-    zero = np.zeros(k)
-    with _pool(k) as pool:
-        for ch in _aligned(it, k, block):
-            if k > 1 and ch.strides[0] != ch.itemsize:
-                # rows together (a C-ordered chunk): all channels from one read, the batch
-                # engine's row-chunk kernel (the same 64-sample blocks, so the same sums)
-                o = np.zeros((k, 3))
-                _nb_phase.chunk_sums(ch, 0, ch.shape[0], zero, o)
-                sums = [tuple(o[c]) for c in range(k)]
-            else:
-                sums = list(pool.map(lambda c: _nb_phase.chunk_sums1(ch[:, c], 0, ch.shape[0], 0.0), range(k)))
-            for c, (hi, lo, bad) in enumerate(sums):
-                if bad:
-                    raise ValueError(f"data contains {int(bad)} NaN or infinite value(s); remove or split the "
-                                     "record at them first")
-                parts[c] += [hi, lo]
-            n += ch.shape[0]
-    if n < 3:
-        raise ValueError(f"data too short: {n} freq samples, need at least 3 for a deviation")
-    return n, k, np.array([math.fsum(p) / n for p in parts]), one_d
+    acc = MeanSums(k, block)
+    for ch in _aligned(it, k, block):
+        acc.add(ch)
+        if acc.bad:
+            break
+    n, means = acc.result()
+    return n, k, means, one_d
 
 
 def _phase(source, k, means, rate, spool: PhaseSpool, block):
@@ -330,7 +386,7 @@ def _rn(col: Column, m: int, window: int) -> float:
 
 
 def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="octave", confidence: float = 0.683,
-                 *, spool_dir=None, window: int | None = None, progress=None) -> DeviationResult:
+                 *, spool_dir=None, window: int | None = None, progress=None, means=None) -> DeviationResult:
     """Overlapping Allan deviation of rate samples read in chunks (module docstring).
 
     Parameters
@@ -349,6 +405,9 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
         Phase points per window of the sums (default :data:`WINDOW`; a multiple of 16384; memory about 8 x 3 x window
         bytes for the long factors).
     progress : callable(fraction, message), optional
+    means : (int, ndarray), optional
+        ``(n, means)`` of the series as :class:`MeanSums` gives them, from a read the caller
+        makes anyway: the first read is skipped (the series is then read once).
 
     Returns
     -------
@@ -366,7 +425,11 @@ def stream_oadev(source: Callable[[], Iterable[np.ndarray]], rate: float, taus="
     window = max(_LAG1_BLOCK, int(window) // _LAG1_BLOCK * _LAG1_BLOCK)
     prog = progress or (lambda f, msg: None)
     prog(0.0, "means")
-    n, k, means, one_d = _means(source, _PHASE_BLOCK)
+    if means is None:
+        n, k, means, one_d = _means(source, _PHASE_BLOCK)
+    else:
+        n, means = int(means[0]), np.asarray(means[1], dtype=np.float64)
+        k, one_d = len(means), False
     N = n + 1
     m = valid_factors("oadev", N, rate, taus)
     if m.size == 0:
@@ -554,4 +617,4 @@ def _long_sums(col: Column, ms: np.ndarray, window: int | None = None) -> np.nda
     return acc
 
 
-__all__ = ["stream_oadev", "identify_oadev", "PhaseSpool", "Column", "WINDOW"]
+__all__ = ["stream_oadev", "identify_oadev", "PhaseSpool", "Column", "MeanSums", "WINDOW"]

@@ -98,8 +98,10 @@ def _input_rows(rows: _Rows, a: int, b: int) -> tuple[int, int]:
 
 class _Blocks:
     """Rows pushed in pieces, given back in blocks of whole ``align``-row windows (the last block
-    whatever is left), in the memory order of the rows read (a block's columns contiguous where
-    the reader gives them so: the kernels then take the same path as on the whole column)."""
+    whatever is left). A piece's own whole windows go out as a view of it (no copy); only the
+    rows of a window that straddles two pieces are copied, into a block of their own, in the
+    memory order of the rows read (a block's columns contiguous where the reader gives them so:
+    the kernels then take the same path as on the whole column)."""
 
     def __init__(self, align: int, size: int | None = None):
         size = BLOCK_ROWS if size is None else size  # the module's, read now (tests shrink it)
@@ -115,30 +117,30 @@ class _Blocks:
             return
         if self.columns is None and part[1] is not None:
             self.columns = part[1].ndim == 2 and part[1].shape[1] > 1 and part[1].strides[0] == part[1].itemsize
-        self.parts.append(part)
-        self.count += n
-        while self.count >= self.size:
-            yield self._take(self.size)
+        if self.count:  # complete the window the rows held back began
+            r = (-self.count) % self.align
+            if r > n:
+                self.parts.append(part)
+                self.count += n
+                return
+            self.parts.append(tuple(None if v is None else v[:r] for v in part))
+            yield self._joined()
+            part = tuple(None if v is None else v[r:] for v in part)
+            n -= r
+        for a in range(0, n // self.align * self.align, self.size):  # whole windows: views
+            e = min(a + self.size, n // self.align * self.align)
+            yield part if (a == 0 and e == n) else tuple(None if v is None else v[a:e] for v in part)
+        tail = n % self.align
+        if tail:
+            self.parts = [tuple(None if v is None else v[n - tail:] for v in part)]
+            self.count = tail
 
     def flush(self) -> Iterator[tuple]:
         if self.count:
-            yield self._take(self.count)
+            yield self._joined()
 
-    def _take(self, n: int) -> tuple:
-        out, got = [], 0
-        while got < n:
-            p = self.parts[0]
-            m = len(p[0])
-            if got + m <= n:
-                out.append(p)
-                self.parts.pop(0)
-                got += m
-            else:
-                k = n - got
-                out.append(tuple(None if v is None else v[:k] for v in p))
-                self.parts[0] = tuple(None if v is None else v[k:] for v in p)
-                got = n
-        self.count -= n
+    def _joined(self) -> tuple:
+        out, self.parts, self.count = self.parts, [], 0
         if len(out) == 1:
             return out[0]
         res = []
@@ -350,6 +352,7 @@ class _Levels:
         self.wq: list = []
         self.ref = None
         self.n = 0
+        self.means = None  # a MeanSums of the rows, while they may all be the stretch
 
     def add(self, d: np.ndarray) -> None:
         if self.ref is None:
@@ -415,6 +418,9 @@ class ChunkedPrepared:
     lines: dict = field(default_factory=dict)
     quant_step: dict = field(default_factory=dict)
     t0: float | None = None
+    #: ``(n, means)`` of the stretch for the deviation engine where read 1 gave them (the stretch
+    #: is every row after the drop: no gap filled, nothing cut), else None
+    means: tuple | None = None
     _temp_at: int = 0  # where the temperature check goes in ``checks``
     _gyro: tuple | None = None  # (ws, wref, L): the gyro units check needs the quantisation steps
     _done: bool = False
@@ -485,6 +491,9 @@ def _read1(chunked, idx, c: int, med):
     n_in, nonfinite, t_first, t_last = 0, 0, None, None
     L = max(16, int(round(1.0 / med))) if med else 16  # prepare's L from its rate, 1 / med
     lev, blocks = _Levels(c, L), _Blocks(L)
+    from imunoise.analysis.deviation.stream import MeanSums
+
+    lev.means = MeanSums(c)  # the deviation engine's means, should the stretch be these rows
     last_t, last_d = None, None
     for ch in chunked():
         t = np.asarray(ch.t, dtype=np.float64)
@@ -514,10 +523,17 @@ def _read1(chunked, idx, c: int, med):
             d = d[keep]
         for blk in blocks.push((d[:, 0], d)):
             lev.add(blk[1])
+            if lev.means is not None and lev.bad.any():
+                lev.means.close()
+                lev.means = None  # NaN: the stretch is not all of the rows
+            if lev.means is not None:
+                lev.means.add(blk[1])
         n_in += n
         last_t, last_d = t[-1:], d[-1:] if len(d) else last_d
     for blk in blocks.flush():
         lev.add(blk[1])
+        if lev.means is not None and not lev.bad.any():
+            lev.means.add(blk[1])
     return n_in, nonfinite, t_first, t_last, odd, lev
 
 
@@ -642,7 +658,19 @@ def prepare_chunked(chunked, *, channels=None, trim_warmup: bool = False, full_s
         checks=checks, channel_checks=ch_checks, stretch=_input_rows(plan, a, b), warmup_s=warm,
         interpolated=interpolated, input_samples=int(n_in),
         input_duration_s=(t_last - t_first) + 1.0 / rate, source_name=source, meta=meta,
-        _temp_at=len(checks), _gyro=(ws, wref, L))
+        _temp_at=len(checks), _gyro=(ws, wref, L), means=_whole_means(lev, plan, a, b, n))
+
+
+def _whole_means(lev: _Levels, plan: _Rows, a: int, b: int, n: int):
+    if lev.means is None:
+        return None
+    if plan.filled or a != 0 or b != n or lev.n != n:
+        lev.means.close()
+        return None
+    try:
+        return lev.means.result()
+    except ValueError:
+        return None
 
 
 def _saturation(chunked, idx, plan: _Rows, names, full_scale, lev: _Levels) -> dict:
