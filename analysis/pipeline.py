@@ -542,6 +542,15 @@ def _chunked_path(path, format, io, ropts, options):
     if options.get("by_temperature") is not None:
         return None, dict(note, path="in_memory", reason="the analysis by temperature reads the recording whole")
     opts = {k: v for k, v in ropts.items() if k != "progress"}
+    if fmt == "rundir":  # in blocks only where its files follow each other in time, without options
+        from imunoise.analysis.errors import InputError
+
+        try:
+            return open_chunks(path, fmt, **opts), dict(note, path="chunked", reason=(
+                f"the in-memory analysis would need about {budget.describe(need)}, over the limit of "
+                f"{budget.describe(limit)}: read in blocks"))
+        except InputError as e:
+            return None, dict(note, path="in_memory", reason=str(e))
     return open_chunks(path, fmt, **opts), dict(note, path="chunked", reason=(
         f"the in-memory analysis would need about {budget.describe(need)}, over the limit of "
         f"{budget.describe(limit)}: read in blocks"))

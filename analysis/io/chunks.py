@@ -14,14 +14,22 @@ with, twice or more (sequential reads, never random ones).
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, 128 MiB of text each),
   the time checked across pieces with the file's line numbers.
 
+- run directories (what ``imunoise acquire`` writes): the data files in order, a batch of 2^18
+  rows at a time, after a look at every file's footer (rows, columns, the times' ranges) and one
+  read of the temperature column alone, so that each block's temperature gaps are interpolated
+  between the same neighbours as the whole run's (that read also checks that the times increase
+  throughout). A run whose times repeat or whose files overlap in time (the reader sorts it and
+  drops rows written twice, needing the whole run) and the reader's options (``segments``,
+  ``host_time``) are read whole instead.
+
 Other formats are not chunked yet (:func:`open_chunks` says so; ``imunoise analyze`` reads them
-whole, and says so in the document's ``engine``); run directories are next (their reader sorts a
-run whose files overlap in time, which needs the whole run).
+whole, and says so in the document's ``engine``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
@@ -30,7 +38,7 @@ from imunoise.analysis.errors import InputError
 from imunoise.analysis.types import Recording
 
 #: formats :func:`open_chunks` reads in blocks
-CHUNKED = ("parquet", "npy", "csv")
+CHUNKED = ("parquet", "npy", "csv", "rundir")
 
 
 @dataclass
@@ -67,6 +75,8 @@ def open_chunks(path, format: str | None = None, *, rows: int = 1 << 20, **read_
         return _npy(path, int(rows), read_options)
     if fmt == "csv":
         return _csv(path, read_options)
+    if fmt == "rundir":
+        return _rundir(path, read_options)
     raise InputError(path, f"reading {fmt} in blocks is not supported yet (the bounded-memory path reads "
                            f"{', '.join(CHUNKED)}); convert it, e.g. imunoise simulate's writers or pandas' to_parquet")
 
@@ -134,6 +144,129 @@ def _csv(path, opts) -> Chunked:
     return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks)
 
 
+def _rundir(path, opts) -> Chunked:
+    """A run directory in blocks (module docstring): what :func:`imunoise.analysis.io.rundir.read`
+    gives for the run, block by block, where its times increase throughout."""
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io import rundir
+    from imunoise.analysis.io._common import check_claim
+    from imunoise.analysis.io._parquet_plain import footer_problem
+    from imunoise.analysis.types import CHANNELS
+
+    extra = {k for k, v in opts.items() if k != "progress" and v not in (None, False)}
+    if extra:
+        raise InputError(path, f"a run directory is read in blocks without reader options ({', '.join(sorted(extra))} "
+                               "given): read whole")
+    run = Path(path)
+    man = rundir.read_manifest(run)
+    files = rundir.data_files(run)
+    usable, skipped, rows, last_max = [], [], 0, -np.inf
+    for _a, _b, f in files:  # the footers, as the reader's first pass looks at them
+        bad = footer_problem(f)
+        if bad:
+            skipped.append({"file": f.name, "problem": f"damaged Parquet footer: {bad}"})
+            continue
+        try:
+            md = pq.read_metadata(f)
+            have = set(md.schema.to_arrow_schema().names)
+        except Exception as e:  # noqa: BLE001 - the reader's own handling
+            skipped.append({"file": f.name, "problem": " ".join(str(e).split())[:200]})
+            continue
+        missing = [c for c in ("t", *CHANNELS) if c not in have]
+        if missing:
+            skipped.append({"file": f.name, "problem": f"missing columns {', '.join(missing)}"})
+            continue
+        ti = md.schema.to_arrow_schema().names.index("t")
+        for g in range(md.num_row_groups):
+            st = md.row_group(g).column(ti).statistics
+            if md.row_group(g).num_rows == 0:
+                continue
+            if st is None or not st.has_min_max or not st.min > last_max:
+                raise InputError(path, "the run's data files overlap in time (or state no time range): the reader "
+                                       "sorts such a run, which needs all of it in memory")
+            last_max = st.max
+        usable.append((f, "temp" in have))
+        rows += md.num_rows
+    if not usable:
+        raise InputError(run, "no samples recorded yet" if not skipped else
+                         f"no readable data files ({skipped[0]['file']}: {skipped[0]['problem']})")
+    check_claim(run, f"{rows} rows in {len(usable)} data file(s)", rows * 8 * 10,
+                sum(f.stat().st_size for f, _ in usable), budget=float("inf"))
+    meta = {k: v for k, v in man.items() if k != "schema"}
+    meta.update({"run_dir": str(run), "manifest_schema": man.get("schema"), "skipped_files": skipped,
+                 "data_files": len(files)})
+    batch = 1 << 18
+
+    def batches(columns):
+        for f, has_temp in usable:
+            cols = [c for c in columns if c != "temp" or has_temp]
+            pf = pq.ParquetFile(f)
+            for b in pf.iter_batches(batch_size=batch, columns=cols):
+                yield {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
+
+    # the temperature alone first: each block's nearest finite readings before and after it, so
+    # that its gaps are interpolated as np.interp over the whole run interpolates them
+    firsts, lasts, pos, last_t = [], [], 0, -np.inf
+    for b in batches(("t", "temp")):
+        t = np.asarray(b["t"], dtype=np.float64)
+        if len(t) and (not t[0] > last_t or not np.all(np.diff(t) > 0)):
+            # the reader sorts such a run (a time repeated, or out of order) and drops rows
+            # written twice, before it interpolates the temperature: all of it at once
+            raise InputError(path, "the run's times do not increase throughout (a time repeated or a data file out "
+                                   "of order): the reader sorts such a run, which needs all of it in memory")
+        last_t = float(t[-1]) if len(t) else last_t
+        tp = b.get("temp")
+        k = len(t)
+        if tp is not None:
+            ok = np.flatnonzero(np.isfinite(tp))
+            if ok.size:
+                firsts.append((pos + int(ok[0]), float(tp[ok[0]])))
+                lasts.append((pos + int(ok[-1]), float(tp[ok[-1]])))
+        pos += k
+    any_temp = bool(firsts)
+
+    def blocks():
+        pos = 0
+        last_t = None
+        for b in batches(("t", *CHANNELS, "temp")):
+            t = np.asarray(b["t"], dtype=np.float64)
+            k = len(t)
+            if k == 0:
+                continue
+            if not np.all(np.diff(t) > 0) or (last_t is not None and not t[0] > last_t):  # changed since
+                raise InputError(path, "the run's times do not increase throughout: its files changed while it "
+                                       "was read")
+            last_t = float(t[-1])
+            data = np.empty((k, len(CHANNELS)), order="F")
+            for i, c in enumerate(CHANNELS):
+                data[:, i] = b[c]
+            temp = None
+            if any_temp:
+                tp = np.asarray(b["temp"], dtype=np.float64) if "temp" in b else np.full(k, np.nan)
+                ok = np.isfinite(tp)
+                if not ok.all():
+                    idx = np.arange(pos, pos + k)
+                    xp, fp = list(idx[ok]), list(tp[ok])
+                    before = [p for p in lasts if p[0] < pos]
+                    after = [p for p in firsts if p[0] >= pos + k]
+                    if before:
+                        xp.insert(0, before[-1][0])
+                        fp.insert(0, before[-1][1])
+                    if after:
+                        xp.append(after[0][0])
+                        fp.append(after[0][1])
+                    tp = np.interp(idx, np.asarray(xp, dtype=np.int64), np.asarray(fp))
+                temp = tp
+            from imunoise.analysis.io._common import check_time
+
+            check_time(run, t)
+            pos += k
+            yield Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
+
+    return Chunked(str(path), "rundir", tuple(CHANNELS), int(rows), blocks)
+
+
 def size_of(path, format: str) -> tuple[int, int]:
     """``(rows, channels)`` of a file the chunked reader reads, from its header where it has one
     (Parquet's footer, the ``.npy`` header), else estimated from the file's size and its first
@@ -146,6 +279,18 @@ def size_of(path, format: str) -> tuple[int, int]:
         md = pq.read_metadata(str(path))
         names = set(md.schema.to_arrow_schema().names)
         return int(md.num_rows), max(1, len(names - {"t", "time", "timestamp", "temp"}))
+    if format == "rundir":
+        import pyarrow.parquet as pq
+
+        from imunoise.analysis.io import rundir
+
+        rows = 0
+        for _a, _b, f in rundir.data_files(path):
+            try:
+                rows += pq.read_metadata(f).num_rows
+            except Exception:  # noqa: BLE001 - the reader reports it
+                pass
+        return rows, 6
     if format == "npy":
         arr = np.load(str(path), mmap_mode="r")
         shape = arr.shape

@@ -270,3 +270,59 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
     mem = run(paths[6_000_000], "64G")
     mem_small = run(paths[1_000_000], "64G")
     assert mem["path"] == "in_memory" and mem["peak"] - mem_small["peak"] > 240e6, (mem_small, mem)
+
+
+def _run_dir(root, rec, files: int, *, overlap=False):
+    """A run directory as the recorder leaves it: the manifest and ``files`` data files in
+    order, the temperature reported now and then (NaN between), as the acquisition writes it."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io.rundir import chunk_name
+
+    run = root / "run"
+    (run / "data").mkdir(parents=True)
+    (run / "manifest.json").write_text(json.dumps({"schema": "imunoise.run/1", "device": {"name": "sim"},
+                                                   "run_id": "r1", "counters": {"frames_ok": len(rec)}}))
+    n = len(rec)
+    temp = np.full(n, np.nan)
+    temp[::997] = 25.0 + 0.01 * np.arange(len(temp[::997]))  # a reading now and then
+    temp[: n // 7] = np.nan  # none at first
+    edges = np.linspace(0, n, files + 1).astype(int)
+    for k in range(files):
+        a, b = edges[k], edges[k + 1]
+        if overlap and k == files - 1:
+            a -= 10
+        cols = {"t": rec.t[a:b] - rec.t[0], **{c: rec.data[a:b, j] for j, c in enumerate(SIX)}, "temp": temp[a:b],
+                "segment": np.zeros(b - a, dtype=np.int32)}
+        pq.write_table(pa.table(cols), run / "data" / chunk_name(10 * k, 10 * k + 9), row_group_size=50_000)
+    return run
+
+
+def test_a_run_directory_in_blocks_gives_the_document_of_the_run_read_whole(tmp_path):
+    from imunoise.analysis.pipeline import analyze_path
+
+    rng = np.random.default_rng(78)
+    t, data, _ = _base(300_000, 200.0, 78, line=23.0, warm=True)
+    t, data, _ = _messy(t, data, None, rng, gaps=6, dups=0, conflicts=0, nans=0)  # a recorder's run: gaps
+    data[len(t) - 5000, 2] = np.nan
+    rec = Recording(t, data, SIX, None, "", {})
+    run = _run_dir(tmp_path, rec, 4)
+    mem = analyze_path(str(run), memory_limit="64G")
+    blk = analyze_path(str(run), memory_limit=1)
+    assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked"
+    assert any(c["code"] == "temperature" for c in mem["checks"]) and mem["run"]["run_id"] == "r1"
+    _close(_strip(blk), _strip(mem))
+
+
+def test_a_run_whose_files_overlap_is_read_whole_and_says_why(messy_recording, tmp_path):
+    from imunoise.analysis.pipeline import analyze_path
+
+    run = _run_dir(tmp_path, messy_recording, 3, overlap=True)
+    doc = analyze_path(str(run), memory_limit=1)
+    assert doc["engine"]["path"] == "in_memory" and "overlap in time" in doc["engine"]["reason"]
+    run2 = _run_dir(tmp_path / "b", messy_recording, 3)  # times repeated (rows written twice)
+    doc = analyze_path(str(run2), memory_limit=1)
+    assert doc["engine"]["path"] == "in_memory" and "do not increase" in doc["engine"]["reason"]
