@@ -354,7 +354,8 @@ def analyze_chunked(chunked, *, progress=None, spool_dir=None, **options) -> dic
     prog = _Progress(progress)
     prog(0.0, "checking the data (reading the file in blocks)")
     prep = prepare_chunked(chunked, channels=options.get("channels"),
-                           trim_warmup=bool(options.get("trim_warmup", False)), full_scale=options.get("full_scale"))
+                           trim_warmup=bool(options.get("trim_warmup", False)), full_scale=options.get("full_scale"),
+                           progress=lambda f, msg: prog(0.12 * f, msg))
     rate, n = prep.rate_hz, prep.n
     prog(0.15, f"Allan deviation of {len(prep.channels)} channel(s) x {n} samples, in blocks")
     pre = _prefetch(n + 1, rate, options)

@@ -483,7 +483,7 @@ class ChunkedPrepared:
                 pass
 
 
-def _read1(chunked, idx, c: int, med):
+def _read1(chunked, idx, c: int, med, progress=None):
     """Read 1 of :func:`prepare_chunked`: ``(rows, non-finite times, first time, last time, odd
     intervals, levels of the rows after the drop)``; with no median interval (``med`` None: no
     rate, a refusal follows) only the counts."""
@@ -521,6 +521,8 @@ def _read1(chunked, idx, c: int, med):
             keep = np.ones(n, dtype=bool)
             keep[np.concatenate(odd.drop[before:]) - n_in] = False
             d = d[keep]
+        if progress is not None and getattr(chunked, "rows", -1) > 0:
+            progress(min(1.0, n_in / chunked.rows), f"checking the data: {n_in} of {chunked.rows} rows")
         for blk in blocks.push((d[:, 0], d)):
             lev.add(blk[1])
             if lev.means is not None and lev.bad.any():
@@ -538,11 +540,12 @@ def _read1(chunked, idx, c: int, med):
 
 
 def prepare_chunked(chunked, *, channels=None, trim_warmup: bool = False, full_scale: dict | None = None,
-                    min_samples: int = C.MIN_SAMPLES) -> ChunkedPrepared:
+                    min_samples: int = C.MIN_SAMPLES, progress=None) -> ChunkedPrepared:
     """:func:`imunoise.analysis.noise.checks.prepare` of the recording ``chunked`` reads (a
     :class:`imunoise.analysis.io.chunks.Chunked`), in bounded memory (module docstring).
 
-    The same parameters; the same findings, stretch and refusals. Memory: a block of
+    The same parameters (and ``progress(fraction, message)``, called as the first full read
+    goes); the same findings, stretch and refusals. Memory: a block of
     :data:`BLOCK_ROWS` rows (twice, while re-blocking), the first million timestamps, the 1 s
     window sums (16 bytes per second and channel) and the odd rows found; never a value per row
     of the recording.
@@ -575,7 +578,7 @@ def prepare_chunked(chunked, *, channels=None, trim_warmup: bool = False, full_s
         pos = _all_positive(ts)
     med = float(np.median(pos)) if pos.size else None
     # read 1: the count, the odd intervals, the rows dropped on the way, the levels of the rest
-    n_in, nonfinite, t_first, t_last, odd, lev = _read1(chunked, idx_sel, len(want), med)
+    n_in, nonfinite, t_first, t_last, odd, lev = _read1(chunked, idx_sel, len(want), med, progress)
     n = n_in
     if n < 2:
         raise ImunoiseError(f"only {n} sample(s): nothing to analyse")

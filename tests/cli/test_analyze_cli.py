@@ -108,3 +108,26 @@ def test_progress_bar_on_a_terminal(csv_file, tmp_path):
     text = err.decode(errors="replace")
     assert "analyze:" in text and "%|" in text and "fitting the noise model" in text
     assert "deg/sqrt(h)" in out.read_text() and "%|" not in out.read_text()
+
+
+def test_memory_limit_chooses_the_path_and_a_bad_size_is_one_line(csv_file, tmp_path):
+    """--memory-limit (issue #23): under the in-memory path's need the CSV is read in blocks, to
+    the same numbers; the document says which path ran; a size that is none is refused in one line."""
+    docs = {}
+    for limit in ("64G", "1M"):
+        j = tmp_path / f"{limit}.json"
+        r = run(csv_file, "--json", j, "-q", "--memory-limit", limit)
+        assert r.returncode == 0, r.stderr
+        docs[limit] = json.loads(j.read_text())
+    assert docs["64G"]["engine"]["path"] == "in_memory" and docs["1M"]["engine"]["path"] == "chunked"
+    assert docs["1M"]["engine"]["memory_limit_bytes"] == 2**20
+    assert docs["1M"]["checks"] == docs["64G"]["checks"]
+    for c, ch in docs["64G"]["channels"].items():
+        got = docs["1M"]["channels"][c]
+        assert got["n"] == ch["n"] and got["edf"] == pytest.approx(ch["edf"], rel=1e-12)
+        assert got["adev"] == pytest.approx(ch["adev"], rel=1e-12)
+    r = run(csv_file, "--memory-limit", "lots")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "memory limit 'lots'" in r.stderr
+    h = subprocess.run([str(BIN), "analyze", "--help"], capture_output=True, text=True, timeout=60).stdout
+    assert "--memory-limit" in h and "half the" in " ".join(h.split())
