@@ -37,7 +37,7 @@ _UNITS = {"": 1, "b": 1, "k": 2**10, "kb": 10**3, "kib": 2**10, "m": 2**20, "mb"
           "g": 2**30, "gb": 10**9, "gib": 2**30, "t": 2**40, "tb": 10**12, "tib": 2**40}
 
 
-def parse_size(text) -> int:
+def parse_size(text, what: str = "memory limit") -> int:
     """Bytes from ``"1G"``, ``"512M"``, ``"1.5GiB"``, ``"2GB"`` or a plain number of bytes.
 
     K, M, G, T and KiB... are powers of 1024, kB, MB, GB, TB powers of 1000 (IEC 80000-13 and the
@@ -49,11 +49,11 @@ def parse_size(text) -> int:
     else:
         m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
         if not m or m.group(2).lower() not in _UNITS:
-            raise ImunoiseError(f"memory limit {text!r}: give a size such as 1G, 512M, 1.5GiB or a number of bytes")
+            raise ImunoiseError(f"{what} {text!r}: give a size such as 1G, 512M, 1.5GiB or a number of bytes")
         v, unit = float(m.group(1)), m.group(2).lower()
     b = v * _UNITS[unit]
     if not math.isfinite(b) or b <= 0:
-        raise ImunoiseError(f"memory limit {text!r}: must be a positive size")
+        raise ImunoiseError(f"{what} {text!r}: must be a positive size")
     return int(b)
 
 

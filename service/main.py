@@ -101,7 +101,7 @@ async def lifespan(app: FastAPI):
 
 
 def create_app() -> FastAPI:
-    from imunoise.service.api.routes import analyses, dashboard, devices, docs, health, live, runs, schedules
+    from imunoise.service.api.routes import agents, analyses, dashboard, devices, docs, health, live, runs, schedules
 
     app = FastAPI(
         title="imunoise",
@@ -112,7 +112,8 @@ def create_app() -> FastAPI:
         redoc_url=None,
     )
     api = "/api/v1"
-    for r in (health.router, devices.router, devices.baselines_router, runs.router, analyses.router, schedules.router):
+    for r in (health.router, devices.router, devices.baselines_router, runs.router, analyses.router, schedules.router,
+              agents.router):
         app.include_router(r, prefix=api)
     app.include_router(live.router, prefix=api)  # read-only data for the dashboard
     app.include_router(dashboard.router)  # the dashboard at / (web/), plotly.js from the package
@@ -221,7 +222,7 @@ def openapi(app: FastAPI) -> dict:
     from fastapi.openapi.constants import REF_PREFIX
     from fastapi.openapi.utils import get_openapi
 
-    from imunoise.service.api.deps import read_access, write_access
+    from imunoise.service.api.deps import agent_access, read_access, write_access
     from imunoise.service.schemas import Error, ValidationFailed
 
     spec = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes,
@@ -237,7 +238,8 @@ def openapi(app: FastAPI) -> dict:
             calls = _calls(route.dependant)
             for m in route.methods:
                 guards[(route.path_format, m.lower())] = (
-                    "write" if write_access in calls else "read" if read_access in calls else None)
+                    "write" if (write_access in calls or agent_access in calls) else
+                    "read" if read_access in calls else None)
     bearer = next(iter(spec["components"].get("securitySchemes", {})), None)
     for path, item in spec.get("paths", {}).items():
         for method, op in item.items():

@@ -10,7 +10,8 @@ from __future__ import annotations
 import datetime as dt
 from typing import Any
 
-from sqlalchemy import JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, TypeDecorator
+from sqlalchemy import (JSON, BigInteger, Boolean, DateTime, Float, ForeignKey, Integer, String, Text, TypeDecorator,
+                        UniqueConstraint)
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 
@@ -51,6 +52,8 @@ class Token(Base):
     prefix: Mapped[str] = mapped_column(String(16))
     hash: Mapped[str] = mapped_column(String(64), unique=True, index=True)
     scope: Mapped[str] = mapped_column(String(10), default="write")  # "write" | "read"
+    # an agent's token (issue #20): it may register and write only that agent's devices and runs
+    agent: Mapped[str | None] = mapped_column(String(100))
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     last_used_at: Mapped[dt.datetime | None]
     revoked_at: Mapped[dt.datetime | None]
@@ -70,6 +73,26 @@ class Device(Base):
     units: Mapped[dict[str, Any] | None]
     options: Mapped[dict[str, Any] | None]
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
+    # a device on a remote acquisition agent (issue #20): the agent's name, when it was last heard
+    # from, and what it said then (host, spool_bytes, segments_pending, recording)
+    agent: Mapped[str | None] = mapped_column(String(100), index=True)
+    agent_seen_at: Mapped[dt.datetime | None]
+    agent_status: Mapped[dict[str, Any] | None]
+
+
+class RunSegment(Base):
+    """A closed data file of an agent's run, as uploaded: its sequence number, name and SHA-256
+    (a second upload of the same content is accepted once, other content under the number refused)."""
+
+    __tablename__ = "run_segments"
+    __table_args__ = (UniqueConstraint("run_id", "seq"),)
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    seq: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(100))
+    sha256: Mapped[str] = mapped_column(String(64))
+    size_bytes: Mapped[int] = mapped_column(BigInteger)
+    received_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
 class Run(Base):
@@ -95,6 +118,8 @@ class Run(Base):
     read_options: Mapped[dict[str, Any] | None]
     error: Mapped[str | None] = mapped_column(Text)
     analyse: Mapped[bool] = mapped_column(Boolean, default=False)  # queue an analysis when it ends
+    # the options of that analysis, for a run that ends in another process (an agent's, issue #20)
+    analysis_options: Mapped[dict[str, Any] | None]
     schedule_run_id: Mapped[int | None] = mapped_column(ForeignKey("schedule_runs.id", ondelete="SET NULL"))
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     started_at: Mapped[dt.datetime | None]

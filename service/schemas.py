@@ -189,6 +189,12 @@ class DeviceStatus(BaseModel):
     rate_hz: float | None = None
     counters: dict[str, Any] | None = None
     temperature: float | None = Field(None, description="degC, where the device reports it.")
+    agent_online: bool | None = Field(None, description="A device on a remote agent: whether the agent was heard "
+                                                        "from within the last 15 s (its heartbeat comes every 5 s).")
+    spool_bytes: int | None = Field(None, description="A device on a remote agent: the bytes of recordings its agent "
+                                                      "holds that the service does not have yet.")
+    segments_pending: int | None = Field(None, description="A device on a remote agent: closed data files its agent "
+                                                           "has still to upload.")
 
 
 class DeviceLastRun(BaseModel):
@@ -214,6 +220,71 @@ class DeviceOut(DeviceBase, _Out):
     status: DeviceStatus | None = None
     baseline_analysis_id: int | None = None
     last_run: DeviceLastRun | None = Field(None, description="Its last recording that has ended, if any.")
+    agent: str | None = Field(None, description="The remote acquisition agent it is plugged into (issue #20), or "
+                                                "null for the service's own ports.")
+    agent_seen_at: dt.datetime | None = Field(None, description="When its agent was last heard from.")
+    host: str | None = Field(None, description="Its agent's host name, as the agent reports it.")
+
+
+# -- remote acquisition agents (issue #20) -------------------------------------------------------
+AgentName = Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")]
+
+
+class AgentDevice(_In):
+    name: str = Field(min_length=1, max_length=200, description="The device's name on the agent (unique in the lab).")
+    port: str = Field(min_length=1, max_length=500, json_schema_extra=_port,
+                      description="Its serial port on the agent's host (an absolute, normalised path matching "
+                                  "IMUNOISE_SERIAL_PORTS, default /dev/*).")
+    protocol: str = Field(min_length=1, max_length=40, json_schema_extra=_protocols)
+    baud: Baud = 115200
+    rate_hz: RateHz | None = None
+
+
+class AgentRegister(_In):
+    host: str | None = Field(None, max_length=200, description="The agent's host name.")
+    devices: list[AgentDevice] = Field(max_length=64, description="The devices it records from.")
+
+
+class AgentOut(BaseModel):
+    agent: str
+    devices: list[DeviceOut]
+
+
+class AgentHeartbeat(_In):
+    spool_bytes: IntIn = Field(0, ge=0, description="Bytes of runs it holds that the service has not confirmed.")
+    segments_pending: IntIn = Field(0, ge=0, description="Closed data files still to upload.")
+    recording: list[IdIn] = Field(default_factory=list, max_length=64, description="Runs it is recording now.")
+
+
+class AgentCommand(BaseModel):
+    action: Literal["start", "stop"]
+    run_id: int
+    device_id: int
+    device: str = Field(description="The device's name on the agent.")
+    duration_s: float | None = None
+
+
+class AgentCommands(BaseModel):
+    commands: list[AgentCommand]
+
+
+class SegmentOut(BaseModel):
+    run_id: int
+    seq: int
+    name: str
+    sha256: str
+    size_bytes: int
+    duplicate: bool = Field(description="The same content had arrived before under this number (nothing stored again).")
+    segments_received: int
+
+
+class RunComplete(_In):
+    segments: IntIn = Field(ge=0, le=10_000_000, description="How many data files the run has in all.")
+    counters: dict[str, Any] = Field(default_factory=dict, description="The recorder's counters (frames_ok, "
+                                     "checksum_errors, resyncs, samples_missing, reconnects, bytes, upload_retries).")
+    manifest: dict[str, Any] = Field(default_factory=dict, description="The run's manifest.json as the agent wrote it.")
+    state: Literal["done", "interrupted", "failed"] = Field("done", description="How the recording ended on the agent.")
+    error: str | None = Field(None, max_length=2000)
 
 
 #: the keyword options of an analysis a request may set, and what each takes: those of
@@ -402,7 +473,9 @@ class RunOut(_Out):
     id: int
     device_id: int | None
     kind: Literal["upload", "recording"]
-    state: str = Field(description="recording, done, failed or interrupted (the service stopped mid-run).")
+    state: str = Field(description="recording, done, failed or interrupted (the service stopped mid-run); for a "
+                                   "device on a remote agent also pending (the agent has not started it yet) and "
+                                   "uploading (recorded, data files still on their way).")
     filename: str | None
     format: str | None
     size_bytes: int | None

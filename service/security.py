@@ -27,15 +27,31 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8", "surrogatepass")).hexdigest()
 
 
-def create_token(session: Session, name: str, scope: str = "write") -> tuple[Token, str]:
-    """Store a new token; return the row and the token itself (shown once, never stored)."""
+#: an agent's name: what its devices and tokens are keyed by (host names, lab names)
+AGENT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+
+
+def check_agent_name(name: str) -> str:
+    if not isinstance(name, str) or not AGENT_NAME.match(name):
+        raise ValueError(f"an agent name is 1 to 100 letters, digits, '.', '_' or '-', starting with a letter or "
+                         f"digit, not {str(name)[:60]!r}")
+    return name
+
+
+def create_token(session: Session, name: str, scope: str = "write", agent: str | None = None) -> tuple[Token, str]:
+    """Store a new token; return the row and the token itself (shown once, never stored). With
+    ``agent``, a token that may register and write only that agent's devices and runs."""
     name = name.strip()
     if not name or len(name) > 100:
         raise ValueError("a token needs a name of 1 to 100 characters")
     if scope not in SCOPES:
         raise ValueError(f"unknown token scope {scope!r}; choose one of {', '.join(SCOPES)}")
+    if agent is not None:
+        check_agent_name(agent)
+        if scope != "write":
+            raise ValueError("an agent's token writes (its devices and runs): it cannot be read-only")
     raw = PREFIX + secrets.token_urlsafe(32)
-    row = Token(name=name, prefix=raw[:10], hash=hash_token(raw), scope=scope)
+    row = Token(name=name, prefix=raw[:10], hash=hash_token(raw), scope=scope, agent=agent)
     session.add(row)
     session.flush()
     return row, raw

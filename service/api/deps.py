@@ -61,7 +61,25 @@ def write_access(session: SessionDep, creds: CredsDep) -> Token:
     tok = _token(session, creds)
     if tok.scope != "write":
         raise HTTPException(403, f"token {tok.name!r} is read-only; this request changes data and needs a write token")
+    if tok.agent is not None:
+        raise HTTPException(403, f"token {tok.name!r} is agent {tok.agent!r}'s: it may register and write only that "
+                                 "agent's devices and runs")
     return tok
+
+
+def agent_access(session: SessionDep, creds: CredsDep) -> Token:
+    """A write token: a lab-wide one, or an agent's (the route then checks it is that agent's)."""
+    tok = _token(session, creds)
+    if tok.scope != "write":
+        raise HTTPException(403, f"token {tok.name!r} is read-only; this request changes data and needs a write token")
+    return tok
+
+
+def own_agent(tok: Token, agent: str | None, what: str) -> None:
+    """403 unless ``tok`` may act for ``agent`` (its own agent's token, or a lab-wide write token)."""
+    if tok.agent is not None and tok.agent != agent:
+        owner = "belongs to no agent" if agent is None else f"is agent {agent!r}'s"
+        raise HTTPException(403, f"token {tok.name!r} is agent {tok.agent!r}'s; {what} {owner}")
 
 
 async def read_access(session: SessionDep, creds: CredsDep) -> Token | None:
@@ -74,11 +92,13 @@ async def read_access(session: SessionDep, creds: CredsDep) -> Token | None:
 
 WriteAccess = Depends(write_access)
 ReadAccess = Depends(read_access)
+AgentToken = Annotated[Token, Depends(agent_access)]
 
 #: the statuses the two guards can answer, declared once per router (every API router has ReadAccess;
 #: its write routes WriteAccess): in /openapi.json beside each route's own
 AUTH_RESPONSES = {
     401: {"model": Error, "description": "No token, or an unknown or revoked one (every write; reads too with "
                                          "IMUNOISE_AUTH=all)."},
-    403: {"model": Error, "description": "A read-only token on a request that changes data."},
+    403: {"model": Error, "description": "A read-only token on a request that changes data, or an agent's token "
+                                         "on another's devices and runs."},
 }

@@ -24,6 +24,7 @@ SUBCOMMANDS = {
     "plan": "plan",
     "calibrate": "calibrate",
     "acquire": "acquire",
+    "agent": "agent",
     "serve": "serve",
     "worker": "worker",
     "token": "token",

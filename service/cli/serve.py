@@ -6,6 +6,8 @@ its pages at /docs and /redoc (assets from the package: no internet needed) and 
 
 from __future__ import annotations
 
+import os
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -19,6 +21,9 @@ def register(sub) -> None:
     )
     p.add_argument("--host", default=None, help="bind address (default IMUNOISE_HOST or 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="port (default IMUNOISE_PORT or 8000; when it is taken, give another here or in IMUNOISE_PORT)")
+    p.add_argument("--ssl-certfile", metavar="FILE", default=None,
+                   help="serve HTTPS with this certificate (PEM; with --ssl-keyfile), e.g. for remote agents")
+    p.add_argument("--ssl-keyfile", metavar="FILE", default=None, help="the certificate's private key (PEM)")
     p.set_defaults(run=run)
 
 
@@ -47,17 +52,29 @@ def check_port(host: str, port: int) -> None:
             raise OSError(f"cannot listen on {host}:{port}: {e.strerror}{hint}") from None
 
 
-def serve(host: str, port: int) -> None:
+def serve(host: str, port: int, ssl_certfile: str | None = None, ssl_keyfile: str | None = None) -> None:
     import uvicorn
 
     from imunoise.service.config import settings
     from imunoise.service.main import create_app
 
+    if (ssl_certfile is None) != (ssl_keyfile is None):
+        raise ValueError("HTTPS needs both --ssl-certfile and --ssl-keyfile")
+    for flag, f in (("--ssl-certfile", ssl_certfile), ("--ssl-keyfile", ssl_keyfile)):
+        if f is not None and not os.path.isfile(f):
+            raise ValueError(f"{flag} {f}: no such file")
+    if ssl_certfile is not None:  # a bad pair fails here in one line, not in uvicorn's start-up
+        import ssl
+
+        try:
+            ssl.create_default_context(ssl.Purpose.CLIENT_AUTH).load_cert_chain(ssl_certfile, ssl_keyfile)
+        except (ssl.SSLError, OSError) as e:
+            raise ValueError(f"--ssl-certfile {ssl_certfile} / --ssl-keyfile {ssl_keyfile}: {e}") from None
     check_port(host, port)
     app = create_app()
     quiet_gc()
     uvicorn.run(app, host=host, port=port, log_level=settings.log_level.lower(),
-                timeout_graceful_shutdown=10)
+                timeout_graceful_shutdown=10, ssl_certfile=ssl_certfile, ssl_keyfile=ssl_keyfile)
 
 
 def quiet_gc() -> None:
@@ -76,5 +93,6 @@ def quiet_gc() -> None:
 def run(args) -> int:
     from imunoise.service.config import settings
 
-    serve(args.host or settings.host, settings.port if args.port is None else args.port)
+    serve(args.host or settings.host, settings.port if args.port is None else args.port,
+          args.ssl_certfile, args.ssl_keyfile)
     return 0

@@ -22,6 +22,9 @@ def register(sub) -> None:
                         description="Create a token and print it as the last line of the output (shown only this once).")
     c.add_argument("--name", required=True, help="who or what uses it (a person, a script, a lab machine)")
     c.add_argument("--read-only", action="store_true", help="a token that can only read (writes get 403)")
+    c.add_argument("--agent", metavar="NAME", default=None,
+                   help="a remote acquisition agent's token: it may register and write only the devices and runs of "
+                        "agent NAME (anything else gets 403); give it to `imunoise agent --token`")
     c.set_defaults(run=run)
     ls = tsub.add_parser("list", help="list tokens (never their values)",
                          description="List the tokens: id, name, read-only or not, created, last used, revoked.")
@@ -42,14 +45,16 @@ def run(args) -> int:
     db.upgrade()
     with db.session_scope() as s:
         if args.token_command == "create":
-            row, raw = create_token(s, args.name, "read" if args.read_only else "write")
-            print(f"created {row.scope} token {row.id} ({row.name!r}); it is shown only now:", file=sys.stderr)
+            row, raw = create_token(s, args.name, "read" if args.read_only else "write", agent=args.agent)
+            kind = f"agent {row.agent!r}'s" if row.agent else row.scope
+            print(f"created {kind} token {row.id} ({row.name!r}); it is shown only now:", file=sys.stderr)
             print(raw)
         elif args.token_command == "list":
             for t in s.scalars(select(Token).order_by(Token.id)):
                 state = "revoked" if t.revoked_at else "active"
                 used = t.last_used_at.isoformat(timespec="seconds") if t.last_used_at else "never"
-                print(f"{t.id:4d}  {t.prefix}...  {t.scope:5s}  {state:7s}  last used {used}  {t.name}")
+                agent = f"  agent {t.agent}" if t.agent else ""
+                print(f"{t.id:4d}  {t.prefix}...  {t.scope:5s}  {state:7s}  last used {used}  {t.name}{agent}")
         else:
             from imunoise.service.schemas import ID_MAX
 

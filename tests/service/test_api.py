@@ -292,7 +292,8 @@ def test_devices_crud(srv, c):
     dev = r.json()
     assert dev["status"] == {"connected": False, "recording": False, "port_present": False, "state": None,
                              "message": "port /dev/serial/by-id/usb-nothing is absent", "run_id": None, "rate_hz": None,
-                             "counters": None, "temperature": None}
+                             "counters": None, "temperature": None, "agent_online": None, "spool_bytes": None,
+                             "segments_pending": None}
     assert c.post("/api/v1/devices", json=body, headers=h).status_code == 409
     r = c.patch(f"/api/v1/devices/{dev['id']}", json={"rate_hz": 400}, headers=h)
     assert r.status_code == 200 and r.json()["rate_hz"] == 400 and r.json()["model"] == "VN-100"

@@ -65,6 +65,10 @@ def test_path_ids_are_declared_1_to_id_max(spec):
     n = 0
     for path, method, op in operations(spec):
         for p in op.get("parameters", []):
+            if p["in"] == "path" and p["name"] in ("name", "seq") and "/agents/" in path or "/segments/" in path:
+                # the two path parameters that are no ids (issue #20): an agent's name, a segment's number
+                assert p["required"] and (p["schema"].get("pattern") or p["schema"].get("maximum")), (method, path, p)
+                continue
             if p["in"] == "path":
                 n += 1
                 assert p["name"].endswith("_id") and p["required"], (method, path, p)

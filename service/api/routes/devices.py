@@ -22,8 +22,29 @@ router = APIRouter(prefix="/devices", tags=["devices"], dependencies=[ReadAccess
 E404 = {404: {"model": Error}}
 
 
+def agent_status_of(dev: Device) -> DeviceStatus:
+    """A remote agent's device (issue #20): online, recording, what its agent still holds."""
+    from imunoise.service.api.routes.agents import agent_online
+    from imunoise.service.db import session_scope
+
+    online = agent_online(dev)
+    st = dev.agent_status or {}
+    with session_scope() as s:
+        run = s.scalars(select(Run).where(Run.device_id == dev.id, Run.state.in_(("recording", "stopping")))
+                        .order_by(Run.id.desc()).limit(1)).first()
+        run_id = None if run is None else run.id
+    msg = None if online else (f"agent {dev.agent!r} not heard from since {dev.agent_seen_at:%Y-%m-%d %H:%M:%S} UTC"
+                               if dev.agent_seen_at else f"agent {dev.agent!r} has not registered yet")
+    return DeviceStatus(connected=online, recording=run_id is not None, port_present=online, message=msg,
+                        run_id=run_id, agent_online=online, spool_bytes=st.get("spool_bytes"),
+                        segments_pending=st.get("segments_pending"))
+
+
 def status_of(dev: Device) -> DeviceStatus:
     from imunoise.service.runtime import runtime
+
+    if dev.agent is not None:
+        return agent_status_of(dev)
 
     st = runtime.recordings.status(dev.id) if runtime is not None else None
     present = os.path.exists(dev.port)
@@ -102,7 +123,8 @@ def last_run_of(session, dev: Device) -> DeviceLastRun | None:
     """The device's newest recording that has ended: its figures stand in for the live ones on an
     idle device's card (an upload has no counters, rate or temperature of the device's own)."""
     run = session.scalars(select(Run).where(Run.device_id == dev.id, Run.kind == "recording",
-                                            Run.state != "recording").order_by(Run.id.desc()).limit(1)).first()
+                                            Run.state.notin_(("recording", "pending", "stopping", "uploading")))
+                          .order_by(Run.id.desc()).limit(1)).first()
     if run is None:
         return None
     return DeviceLastRun(id=run.id, state=run.state, started_at=run.started_at, stopped_at=run.stopped_at,
@@ -115,7 +137,11 @@ def out(session, dev: Device) -> DeviceOut:
     o.status = status_of(dev)
     o.baseline_analysis_id = session.scalar(select(Baseline.analysis_id).where(Baseline.device_id == dev.id))
     o.last_run = last_run_of(session, dev)
+    o.host = (dev.agent_status or {}).get("host") if dev.agent else None
     return o
+
+
+device_out = out
 
 
 @router.get("", response_model=list[DeviceOut])

@@ -193,6 +193,19 @@ def start_run(body: RunStart, session: SessionDep):
     """Start recording on a device (until duration_s, or until stopped)."""
     check_read_options(body.options, "rundir")  # what the analysis will read
     stop_when = check_stop_channels(session, body.device_id, body.stop_when)
+    dev = session.get(Device, body.device_id)
+    if dev is not None and dev.agent is not None:  # recorded on the agent's host (issue #20)
+        busy = session.scalar(select(Run.id).where(Run.device_id == dev.id,
+                                                   Run.state.in_(("pending", "recording", "stopping"))))
+        if busy is not None:
+            raise HTTPException(409, f"device {dev.id} is already recording (run {busy})")
+        run = Run(device_id=dev.id, kind="recording", state="pending", path=uuid.uuid4().hex, filename=None,
+                  format="rundir", requested_duration_s=body.duration_s, analyse=body.analyse,
+                  analysis_options=body.options or None, stop_when=stop_when or None)
+        session.add(run)
+        session.commit()
+        (settings.runs_dir / run.path).mkdir(parents=True, exist_ok=True)
+        return run
     rt = runtime_or_503()
     try:
         run_id = rt.recordings.start(body.device_id, body.duration_s, analyse=body.analyse, options=body.options,
@@ -242,6 +255,17 @@ def live_run(run_id: PathId, session: SessionDep):
              responses={**E404, 409: {"model": Error}, 503: {"model": Error}})
 def stop_run(run_id: PathId, session: SessionDep):
     run = get_or_404(session, Run, run_id, "run")
+    dev = session.get(Device, run.device_id) if run.device_id else None
+    if dev is not None and dev.agent is not None and run.kind == "recording":  # the agent stops it
+        if run.state == "pending":
+            run.state, run.stop_reason, run.error = "failed", "stopped", "stopped before the agent started it"
+        elif run.state == "recording":
+            run.state, run.stop_reason = "stopping", "stopped"
+        elif run.state != "stopping":
+            raise HTTPException(409, f"run {run_id} is not recording (state {run.state})")
+        session.commit()
+        session.refresh(run)
+        return run
     rt = runtime_or_503()
     if not rt.recordings.stop(run_id):
         raise HTTPException(409, f"run {run_id} is not recording (state {run.state})")
@@ -255,8 +279,8 @@ def delete_run(run_id: PathId, session: SessionDep):
     from imunoise.service.models import Analysis, Baseline
 
     run = get_or_404(session, Run, run_id, "run")
-    if run.state == "recording":
-        raise HTTPException(409, f"run {run_id} is recording; stop it first")
+    if run.state in ("recording", "pending", "stopping", "uploading"):
+        raise HTTPException(409, f"run {run_id} is {run.state}; stop it first")
     if session.scalar(select(Analysis.id).where(Analysis.run_id == run_id, Analysis.state.in_(("queued", "running")))):
         raise HTTPException(409, f"run {run_id} has an analysis in progress")
     # the baselines' foreign key cascades: deleting the analysis would silently drop the baseline
