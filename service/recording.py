@@ -128,7 +128,10 @@ class Recordings:
         metadata is read back from their run directories by :meth:`read_back_interrupted`)."""
         ids = []
         with db.session_scope() as s:
-            for r in s.scalars(select(Run).where(Run.state == "recording")):
+            # not a remote agent's: it records on, whatever becomes of this process (issue #20)
+            agents = select(Device.id).where(Device.agent.is_not(None))
+            for r in s.scalars(select(Run).where(Run.state == "recording", Run.device_id.is_(None) |
+                                                 Run.device_id.not_in(agents))):
                 r.state, r.stopped_at = "interrupted", r.stopped_at or utcnow()
                 r.error = INTERRUPTED
                 ids.append(r.id)

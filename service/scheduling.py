@@ -82,6 +82,18 @@ def fire(schedule_id: int) -> None:
         sr_id, device_id, duration, analyse, options = sr.id, sch.device_id, sch.duration_s, sch.analyse, sch.options
         stop_when = sch.stop_when
     try:
+        with db.session_scope() as s:
+            from imunoise.service.models import Device
+
+            dev = s.get(Device, device_id)
+            if dev is not None and dev.agent is not None:  # the agent records it (issue #20)
+                from imunoise.service.agents import start_agent_run
+
+                run = start_agent_run(s, dev, duration, analyse=analyse, options=options or {}, stop_when=stop_when,
+                                      schedule_run_id=sr_id)
+                s.get(ScheduleRun, sr_id).run_id = run.id
+                log.info("schedule %s fired: run %s waits for agent %s", schedule_id, run.id, dev.agent)
+                return
         if runtime is None:
             raise RuntimeError("the service is not running")
         runtime.recordings.start(device_id, duration, analyse=analyse, options=options or {}, schedule_run_id=sr_id,

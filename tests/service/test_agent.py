@@ -302,3 +302,105 @@ def _ok(url, ca):
         return httpx.get(url, verify=ssl.create_default_context(cafile=ca), timeout=3).status_code == 200
     except httpx.HTTPError:
         return False
+
+
+def _registered(c, timeout=30):
+    def device():
+        devs = [d for d in c.get("/api/v1/devices").json() if d.get("agent") == "lab2"]
+        return devs[0] if devs and devs[0]["status"]["agent_online"] else None
+
+    return wait_for(device, timeout, what="the agent's registration")
+
+
+def _start_run(c, dev, duration_s):
+    r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": duration_s})
+    assert r.status_code == 201, r.text
+    rid = r.json()["id"]
+    wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "recording", 20, what="recording")
+    return rid
+
+
+def test_kill_9_of_the_agent_loses_at_most_a_second_and_the_restart_delivers_the_rest(lab, tmp_path):
+    srv, proxy = lab
+    token = srv.new_token("lab2", agent="lab2")
+    link = tmp_path / "imu0"
+    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
+    sim.start()
+    agent, log = _agent(srv, proxy, tmp_path, token, link)
+    c = srv.client(headers=srv.auth)
+    try:
+        dev = _registered(c)
+        rid = _start_run(c, dev, 60)
+        time.sleep(6)
+        sent = sim.sim.stats()["sent"]
+        os.killpg(agent.pid, signal.SIGKILL)
+        agent.wait(10)
+        agent2, log2 = _agent(srv, proxy, tmp_path, token, link)  # the same spool
+        try:
+            wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] not in ("recording", "uploading"), 60,
+                     what="the interrupted run delivered")
+        finally:
+            _stop(agent2)
+            log2.close()
+    finally:
+        _stop(agent)
+        log.close()
+        sim.stop()
+    run = c.get(f"/api/v1/runs/{rid}").json()
+    assert run["state"] == "interrupted", run
+    lost = sent - run["samples"]
+    assert -RATE <= lost <= RATE * 1.0 + 20, f"kill -9 lost {lost} samples ({lost / RATE:.2f} s)"
+    assert "interrupted by the agent's own end" in (tmp_path / "agent.log").read_text()
+
+
+def test_a_service_killed_mid_run_loses_nothing(lab, tmp_path):
+    from imunoise.analysis import io
+
+    srv, proxy = lab
+    token = srv.new_token("lab2", agent="lab2")
+    link = tmp_path / "imu0"
+    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
+    sim.start()
+    agent, log = _agent(srv, proxy, tmp_path, token, link, "--keep")
+    c = srv.client(headers=srv.auth)
+    try:
+        dev = _registered(c)
+        rid = _start_run(c, dev, 24)
+        time.sleep(6)
+        srv.stop(signal.SIGKILL)
+        time.sleep(8)
+        srv.start()  # the same database and data directory; the agent's run is not 'interrupted' by it
+        c = srv.client(headers=srv.auth)
+        assert c.get(f"/api/v1/runs/{rid}").json()["state"] == "recording"
+        wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "done", 60, what="done")
+    finally:
+        _stop(agent)
+        log.close()
+        sim.stop()
+    run = c.get(f"/api/v1/runs/{rid}").json()
+    mine = io.read(tmp_path / "spool" / f"run-{rid}")
+    assert run["samples"] == len(mine) > 22 * RATE
+
+
+def test_a_full_spool_stops_the_recording_and_says_why(lab, tmp_path):
+    srv, proxy = lab
+    token = srv.new_token("lab2", agent="lab2")
+    link = tmp_path / "imu0"
+    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
+    sim.start()
+    agent, log = _agent(srv, proxy, tmp_path, token, link, "--spool-max", "200k")
+    c = srv.client(headers=srv.auth)
+    try:
+        dev = _registered(c)
+        rid = _start_run(c, dev, 60)
+        proxy.cut()  # nothing confirmed: the spool fills
+        wait_for(lambda: "spool_full" in (tmp_path / "agent.log").read_text(), 40, what="spool_full")
+        proxy.restore()
+        wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "failed", 60, what="the run ended")
+    finally:
+        _stop(agent)
+        log.close()
+        sim.stop()
+    run = c.get(f"/api/v1/runs/{rid}").json()
+    assert "spool_full" in run["error"] and run["samples"] > 0  # what it recorded is kept and delivered
+    assert run["counters"]["segments_received"] == run["counters"]["segments_total"]

@@ -33,7 +33,8 @@ from sqlalchemy import func, select
 from imunoise.service.api.deps import AUTH_RESPONSES, AgentToken, PathId, ReadAccess, SessionDep, own_agent
 from imunoise.service.api.routes._util import get_or_404
 from imunoise.service.config import settings
-from imunoise.service.models import Analysis, Device, Run, RunSegment, utcnow
+from imunoise.service.agents import maybe_done
+from imunoise.service.models import Device, Run, RunSegment, utcnow
 from imunoise.service.schemas import (AgentCommand, AgentCommands, AgentHeartbeat, AgentName, AgentOut, AgentRegister,
                                       DeviceOut, Error, RunComplete, RunOut, SegmentOut)
 from imunoise.service.security import inside
@@ -41,18 +42,12 @@ from imunoise.service.security import inside
 log = logging.getLogger("imunoise.agents")
 router = APIRouter(tags=["agents"], dependencies=[ReadAccess], responses=AUTH_RESPONSES)
 E404 = {404: {"model": Error}}
-#: an agent not heard from for this long is offline (it beats every 5 s at most)
-ONLINE_S = 15.0
 #: the largest data file one request may carry (the recorder's files are minutes to an hour long)
 SEGMENT_MAX_BYTES = 1 << 30
 _SEGMENT_NAME = re.compile(r"^\d{10}-\d{10}\.parquet$")  # the recorder's FIRST-LAST.parquet
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 #: a segment's number: its first chunk's (the recorder's chunk numbers)
 SegmentSeq = Annotated[int, Path(ge=0, le=10_000_000_000 - 1)]
-
-
-def agent_online(dev: Device) -> bool:
-    return dev.agent_seen_at is not None and (utcnow() - dev.agent_seen_at).total_seconds() <= ONLINE_S
 
 
 @router.put("/agents/{name}", response_model=AgentOut, responses={409: {"model": Error}, 422: {"model": Error}})
@@ -183,7 +178,7 @@ async def put_segment(run_id: PathId, seq: SegmentSeq, request: Request, session
             run.state, run.started_at = "recording", run.started_at or utcnow()
         session.commit()
         out = _segment_out(session, seg, duplicate=False, status=201)
-        _maybe_done(session, run)
+        maybe_done(session, run)
         return out
     finally:
         tmp.unlink(missing_ok=True)
@@ -221,45 +216,9 @@ def complete(run_id: PathId, body: RunComplete, session: SessionDep, tok: AgentT
     run.state = "uploading"
     run.counters = {**run.counters, "agent_state": body.state}
     session.commit()
-    _maybe_done(session, run)
+    maybe_done(session, run)
     session.refresh(run)
     return run
 
 
-def _maybe_done(session, run: Run) -> None:
-    """``done`` (or failed) once every data file the agent announced has arrived; then read back
-    and analysed if asked."""
-    from imunoise.service.recording import read_back
-
-    total = (run.counters or {}).get("segments_total")
-    n = session.scalar(select(func.count()).select_from(RunSegment).where(RunSegment.run_id == run.id))
-    run.counters = {**(run.counters or {}), "segments_received": int(n)}
-    if run.state != "uploading" or total is None or n < total:
-        session.commit()
-        return
-    keep = dict(run.counters)
-    e = read_back(run, keep)
-    run.counters = {**(run.counters or {}), **{k: keep[k] for k in ("segments_total", "segments_received",
-                                                                     "upload_retries", "agent_state") if k in keep}}
-    agent_state = keep.get("agent_state", "done")
-    if e is not None and n:
-        run.state, run.error = "failed", f"the recording cannot be read: {' '.join(str(e).split())[:300]}"
-    elif n == 0:
-        run.state, run.error = "failed", run.error or "the agent recorded no data file"
-    else:
-        run.state = "interrupted" if agent_state == "interrupted" else ("failed" if agent_state == "failed" else "done")
-    aid = None
-    if run.analyse and run.state in ("done", "interrupted"):
-        a = Analysis(run_id=run.id, state="queued", progress=0.0, options=run.analysis_options or {}, message="queued")
-        session.add(a)
-        session.flush()
-        aid = a.id
-    session.commit()
-    if aid is not None:
-        from imunoise.service.runtime import runtime
-
-        if runtime is not None:
-            runtime.queue.submit(aid)
-
-
-__all__ = ["router", "agent_online", "ONLINE_S"]
+__all__ = ["router"]

@@ -24,7 +24,7 @@ E404 = {404: {"model": Error}}
 
 def agent_status_of(dev: Device) -> DeviceStatus:
     """A remote agent's device (issue #20): online, recording, what its agent still holds."""
-    from imunoise.service.api.routes.agents import agent_online
+    from imunoise.service.agents import agent_online
     from imunoise.service.db import session_scope
 
     online = agent_online(dev)

@@ -195,16 +195,16 @@ def start_run(body: RunStart, session: SessionDep):
     stop_when = check_stop_channels(session, body.device_id, body.stop_when)
     dev = session.get(Device, body.device_id)
     if dev is not None and dev.agent is not None:  # recorded on the agent's host (issue #20)
-        busy = session.scalar(select(Run.id).where(Run.device_id == dev.id,
-                                                   Run.state.in_(("pending", "recording", "stopping"))))
-        if busy is not None:
-            raise HTTPException(409, f"device {dev.id} is already recording (run {busy})")
-        run = Run(device_id=dev.id, kind="recording", state="pending", path=uuid.uuid4().hex, filename=None,
-                  format="rundir", requested_duration_s=body.duration_s, analyse=body.analyse,
-                  analysis_options=body.options or None, stop_when=stop_when or None)
-        session.add(run)
+        from imunoise.service.agents import start_agent_run
+
+        try:
+            run = start_agent_run(session, dev, body.duration_s, analyse=body.analyse, options=body.options,
+                                  stop_when=stop_when)
+        except Busy as e:
+            raise HTTPException(409, str(e)) from None
+        except ValueError as e:
+            raise HTTPException(422, str(e)) from None
         session.commit()
-        (settings.runs_dir / run.path).mkdir(parents=True, exist_ok=True)
         return run
     rt = runtime_or_503()
     try:
