@@ -157,13 +157,13 @@ def test_a_cut_link_loses_nothing_and_the_run_equals_the_agents_own(lab, tmp_pat
         assert wait_for(lambda: device() is not None and device()["status"]["agent_online"], 30, what="registered")
         dev = device()
         assert dev["name"] == "lab2-imu" and dev["host"] == socket.gethostname()
-        r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 40})
+        r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 60})
         assert r.status_code == 201, r.text
         run = r.json()
         assert run["state"] == "pending"
         assert wait_for(lambda: c.get(f"/api/v1/runs/{run['id']}").json()["state"] == "recording", 20, what="started")
-        time.sleep(6)
-        proxy.cut()  # 20 s without a link, mid-run (the case)
+        time.sleep(20)
+        proxy.cut()  # 20 s without a link in the middle of a 60 s run (the case)
         time.sleep(20)
         st = c.get(f"/api/v1/devices/{dev['id']}").json()["status"]
         assert st["agent_online"] is False and st["recording"] is True
@@ -191,7 +191,7 @@ def test_a_cut_link_loses_nothing_and_the_run_equals_the_agents_own(lab, tmp_pat
     for f in (spool / "data").glob("*.parquet"):
         assert hashlib.sha256(f.read_bytes()).digest() == hashlib.sha256((theirs_dir / "data" / f.name).read_bytes()).digest()
     theirs = io.read(theirs_dir)
-    assert out["samples"] == len(mine) == len(theirs) > 38 * RATE
+    assert out["samples"] == len(mine) == len(theirs) > 58 * RATE
     np.testing.assert_array_equal(theirs.data, mine.data)
     a, b = analyze_path(str(spool)), analyze_path(str(theirs_dir))
     for ch in a["channels"]:

@@ -1119,3 +1119,40 @@ def test_a_chamber_run_uploaded_by_temperature_shows_profile_segments_and_trends
             and isinstance(t["meta"].get("segment"), int)]
     assert adev[1]["y"] == pytest.approx(doc["segments"][1]["channels"]["az"]["adev"])
     assert "az: per segment" in page.inner_text("#thermal-tables")
+
+
+def test_an_agents_device_shows_its_host_and_state_and_its_run_the_upload(page, lab):
+    """A device on a remote agent (issue #20): its card names the agent and host, whether the agent
+    is online and what it holds not yet uploaded; a run's page shows how many of its data files
+    have arrived."""
+    import hashlib
+
+    tok = lab.srv.new_token("rack1", agent="rack1")
+    A = {"Authorization": f"Bearer {tok}"}
+    with httpx.Client(base_url=lab.url, timeout=60, headers=A) as c:
+        r = c.put("/api/v1/agents/rack1", json={"host": "pi-rack1", "devices": [
+            {"name": "rack1-imu", "port": "/dev/ttyACM7", "protocol": "mip", "rate_hz": 100}]})
+        assert r.status_code == 200, r.text
+        dev = r.json()["devices"][0]
+        assert c.post("/api/v1/agents/rack1/heartbeat", json={"spool_bytes": 3 * 2**20, "segments_pending": 2}).status_code == 200
+    open_page(page, lab, "#/")
+    card = page.locator("article.device[data-name=rack1-imu]")
+    card.wait_for()
+    page.wait_for_function("""() => document.querySelector('article.device[data-name="rack1-imu"]').innerText.includes('not yet uploaded')""")
+    text = card.inner_text()
+    assert "agent rack1 online" in text and "on agent rack1 (host pi-rack1)" in text, text
+    assert "holds 3.0 MiB not yet uploaded (2 files)" in text, text
+    with lab.client() as c:
+        run = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 5}).json()
+    assert run["state"] == "pending"
+    data = b"PAR1" + bytes(200)
+    with httpx.Client(base_url=lab.url, timeout=60, headers=A) as c:
+        r = c.put(f"/api/v1/runs/{run['id']}/segments/0", content=data, headers={
+            "X-Content-SHA256": hashlib.sha256(data).hexdigest(), "X-Segment-Name": "0000000000-0000000033.parquet"})
+        assert r.status_code == 201, r.text
+        assert c.post(f"/api/v1/runs/{run['id']}/complete", json={"segments": 2}).json()["state"] == "uploading"
+    open_page(page, lab, f"#/runs/{run['id']}")
+    page.wait_for_selector("#run-upload")
+    assert "1 of 2 received from the agent (uploading)" in page.inner_text("#run-upload")
+    assert page.get_attribute("#run-upload", "data-received") == "1"
+    shots(page, "agent-run")

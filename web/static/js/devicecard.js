@@ -5,7 +5,7 @@
 import { api } from './api.js';
 import { AXIS } from './colors.js';
 import { badge, h, replace, s } from './dom.js';
-import { count, duration, num, percent, qty, rate, relPercent, when } from './fmt.js';
+import { bytes, count, duration, isNum, num, percent, qty, rate, relPercent, when } from './fmt.js';
 import { act, notify, progressBar } from './ui.js';
 
 const RAD_TO_DEG_H = (180 / Math.PI) * 3600;
@@ -121,12 +121,18 @@ export function deviceCard(dev, live, refresh, { link = true } = {}) {
   const bad = (c.checksum_errors || 0) + (c.parse_errors || 0);
   const head = h('h3', {},
     link ? h('a', { href: `#/devices/${dev.id}`, dataset: { key: `dev-${dev.id}` } }, dev.name) : h('span', {}, dev.name),
-    st.connected ? badge('connected', 'connected') : badge('port absent', 'absent'),
+    dev.agent
+      ? (st.agent_online ? badge(`agent ${dev.agent} online`, 'connected') : badge(`agent ${dev.agent} offline`, 'absent'))
+      : (st.connected ? badge('connected', 'connected') : badge('port absent', 'absent')),
     recording ? h('a', { href: `#/runs/${st.run_id}`, class: 'badge-link', dataset: { key: `live-${dev.id}` }, title: 'the live analysis of this run' },
       badge(`recording run ${st.run_id}`, 'recording')) : badge('idle', 'idle'));
   const info = h('div', { class: 'small muted' },
     [dev.model, dev.serial_number ? `s/n ${dev.serial_number}` : null].filter(Boolean).join(' · '),
-    dev.model || dev.serial_number ? ' · ' : '', h('code', {}, dev.port), ` · ${dev.protocol} @ ${count(dev.baud)} Bd`);
+    dev.model || dev.serial_number ? ' · ' : '', h('code', {}, dev.port), ` · ${dev.protocol} @ ${count(dev.baud)} Bd`,
+    dev.agent ? h('span', { class: 'agent-info' }, ` · on agent ${dev.agent}${dev.host ? ` (host ${dev.host})` : ''}`,
+      st.agent_online === false && st.message ? ` · ${st.message}` : '',
+      isNum(st.spool_bytes) && (st.spool_bytes > 0 || st.segments_pending > 0)
+        ? ` · holds ${bytes(st.spool_bytes)} not yet uploaded (${count(st.segments_pending)} file${st.segments_pending === 1 ? '' : 's'})` : '') : null);
   const stat = (label, value, title) => h('div', { title }, h('dt', {}, label), h('dd', {}, value));
   const show = (f) => (fig ? f() : '—');
   const stats = h('dl', { class: 'stats', dataset: { from: fig ? fig.source : 'none' } },

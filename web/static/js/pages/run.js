@@ -24,7 +24,20 @@ function facts(run) {
     row('longest', run.requested_duration_s ? duration(run.requested_duration_s) : null),
     row('ended because', run.stop_reason ? h('span', { id: 'run-stop-reason', dataset: { reason: run.stop_reason } }, REASONS[run.stop_reason] || run.stop_reason) : null),
     rel ? row('at the stop', h('span', { class: 'num', id: 'run-stop-rel' }, rel)) : null,
+    upload(run) ? row('data files', upload(run)) : null,
     run.error ? row('error', h('span', { class: 'inline-error' }, run.error)) : null);
+}
+
+/** A remote agent's run (issue #20): how many of its data files have reached the service. */
+function upload(run) {
+  const c = run.counters || {};
+  if (!('segments_received' in c) && run.state !== 'uploading') return null;
+  const got = c.segments_received || 0;
+  const total = c.segments_total;
+  const text = typeof total === 'number' ? `${count(got)} of ${count(total)} received from the agent` : `${count(got)} received from the agent so far`;
+  const bar = h('progress', { max: typeof total === 'number' && total > 0 ? total : 1, value: typeof total === 'number' ? got : 0, 'aria-label': 'data files received' });
+  return h('span', { id: 'run-upload', dataset: { received: got, total: typeof total === 'number' ? total : '' } }, bar, ' ', text,
+    run.state === 'uploading' ? ' (uploading)' : '');
 }
 
 export async function render(root, params, ctx) {
@@ -65,5 +78,5 @@ export async function render(root, params, ctx) {
   }
 
   await load();
-  ctx.every(3000, () => { if (run.state === 'recording') load(); });
+  ctx.every(3000, () => { if (['recording', 'pending', 'stopping', 'uploading'].includes(run.state)) load(); });
 }
