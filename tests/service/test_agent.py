@@ -273,6 +273,29 @@ def test_token_create_agent_and_serve_https(tmp_path):
         assert wait_for(lambda: _ok(url, str(tmp_path / "ca.pem")), 40, what="https")
         with pytest.raises(httpx.ConnectError):  # not in the system's store
             httpx.get(url, timeout=5)
+        # the agent over HTTPS: with --ca it registers; without, it cannot verify the server
+        tok = out.stdout.strip().splitlines()[-1]
+        base = [str(BIN), "agent", "--server", f"https://localhost:{port}", "--token", tok, "--name", "pi", "--spool",
+                str(tmp_path / "spool"), "--port", "/dev/ttyUSB9", "--protocol", "mip", "--device-name", "pi-imu"]
+        ag = subprocess.Popen([*base, "--ca", str(tmp_path / "ca.pem")], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            import ssl
+
+            ctx = ssl.create_default_context(cafile=str(tmp_path / "ca.pem"))
+            assert wait_for(lambda: any(d["name"] == "pi-imu" and d["agent"] == "pi" for d in httpx.get(
+                f"https://localhost:{port}/api/v1/devices", verify=ctx, timeout=5).json()), 30, what="registered")
+        finally:
+            os.killpg(ag.pid, signal.SIGTERM)
+            ag.wait(20)
+        ag = subprocess.Popen([*base, "--device-name", "pi-imu"], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            time.sleep(3)
+        finally:
+            os.killpg(ag.pid, signal.SIGTERM)
+            _, err = ag.communicate(timeout=20)
+        assert "CERTIFICATE_VERIFY_FAILED" in err or "certificate verify failed" in err, err[-500:]
     finally:
         os.killpg(p.pid, signal.SIGTERM)
         p.wait(20)
