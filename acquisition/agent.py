@@ -133,6 +133,10 @@ class SpoolRun:
     def pending(self) -> list[tuple[int, Path]]:
         return [(s, p) for s, p in self.final_files() if p.name not in self.confirmed and p.name not in self.conflicts]
 
+    def held_files(self) -> int:
+        """Data files the service has not confirmed (those still written to included)."""
+        return sum(1 for _a, _b, p in self.files() if p.name not in self.confirmed)
+
     def held_bytes(self) -> int:
         """Bytes of data files the service has not confirmed."""
         total = 0
@@ -243,7 +247,8 @@ class Agent:
         return True
 
     def heartbeat(self) -> None:
-        pending = sum(len(sr.pending()) for sr in self.runs.values())
+        # everything the service does not have yet: the files still being written too
+        pending = sum(sr.held_files() for sr in self.runs.values())
         body = {"spool_bytes": self.spool_bytes(), "segments_pending": pending,
                 "recording": sorted(rid for rid, rec in self.recorders.items() if rec.running)}
         r = self._request("POST", f"{API}/agents/{self.name}/heartbeat", json=body)

@@ -170,10 +170,10 @@ def test_a_cut_link_loses_nothing_and_the_run_equals_the_agents_own(lab, tmp_pat
         proxy.restore()
         assert wait_for(lambda: c.get(f"/api/v1/runs/{run['id']}").json()["state"] == "done", 60, what="done")
         out = c.get(f"/api/v1/runs/{run['id']}").json()
-        assert wait_for(lambda: c.get(f"/api/v1/devices/{dev['id']}").json()["status"]["segments_pending"] == 0, 10,
+        assert wait_for(lambda: c.get(f"/api/v1/devices/{dev['id']}").json()["status"]["spool_bytes"] == 0, 10,
                         what="the agent's next heartbeat")
         st = c.get(f"/api/v1/devices/{dev['id']}").json()["status"]
-        assert st["agent_online"] is True and st["spool_bytes"] == 0 and st["recording"] is False
+        assert st["agent_online"] is True and st["segments_pending"] == 0 and st["recording"] is False
     finally:
         _stop(agent)
         log.close()
@@ -427,3 +427,34 @@ def test_a_full_spool_stops_the_recording_and_says_why(lab, tmp_path):
     run = c.get(f"/api/v1/runs/{rid}").json()
     assert "spool_full" in run["error"] and run["samples"] > 0  # what it recorded is kept and delivered
     assert run["counters"]["segments_received"] == run["counters"]["segments_total"]
+
+
+def test_a_stop_rule_on_an_agents_device_stops_it_from_the_service(tmp_path):
+    """The live analysis of an agent's run runs on the service, on the data files as they arrive;
+    once its stop rule is met the agent is told to stop (issue #18's rules on #20's devices)."""
+    srv = Server(tmp_path / "data", None, live_interval_s="2", serial_ports="/dev/*,/tmp/*").start()
+    proxy = Proxy(srv.port)
+    token = srv.new_token("lab2", agent="lab2")
+    link = tmp_path / "imu0"
+    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=180.0, link=str(link), wait_for_reader=True)
+    sim.start()
+    agent, log = _agent(srv, proxy, tmp_path, token, link)
+    c = srv.client(headers=srv.auth)
+    try:
+        dev = _registered(c)
+        r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 150,
+                                         "stop_when": {"N": 0.3, "min_duration_s": 15}})
+        assert r.status_code == 201, r.text
+        rid = r.json()["id"]
+        wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "done", 90, what="stopped by its rule")
+        run = c.get(f"/api/v1/runs/{rid}").json()
+        live = c.get(f"/api/v1/runs/{rid}/live").json()
+    finally:
+        _stop(agent)
+        log.close()
+        sim.stop()
+        proxy.close()
+        srv.stop()
+    assert run["stop_reason"] == "target_reached" and run["stop_rel"], run
+    assert 15 * RATE <= run["samples"] < 100 * RATE, run["samples"]
+    assert live["stop_when"]["met"] and live["state"] == "done"

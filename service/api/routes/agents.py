@@ -33,7 +33,7 @@ from sqlalchemy import func, select
 from imunoise.service.api.deps import AUTH_RESPONSES, AgentToken, PathId, ReadAccess, SessionDep, own_agent
 from imunoise.service.api.routes._util import get_or_404
 from imunoise.service.config import settings
-from imunoise.service.agents import maybe_done
+from imunoise.service.agents import maybe_done, refresh_live
 from imunoise.service.models import Device, Run, RunSegment, utcnow
 from imunoise.service.schemas import (AgentCommand, AgentCommands, AgentHeartbeat, AgentName, AgentOut, AgentRegister,
                                       DeviceOut, Error, RunComplete, RunOut, SegmentOut)
@@ -179,6 +179,10 @@ async def put_segment(run_id: PathId, seq: SegmentSeq, request: Request, session
         session.commit()
         out = _segment_out(session, seg, duplicate=False, status=201)
         maybe_done(session, run)
+        if run.state in ("recording", "stopping"):  # its live analysis and stop rule, beside the upload
+            import threading
+
+            threading.Thread(target=refresh_live, args=(run_id,), name=f"live-{run_id}", daemon=True).start()
         return out
     finally:
         tmp.unlink(missing_ok=True)
