@@ -54,6 +54,7 @@ class Token(Base):
     scope: Mapped[str] = mapped_column(String(10), default="write")  # "write" | "read"
     # an agent's token (issue #20): it may register and write only that agent's devices and runs
     agent: Mapped[str | None] = mapped_column(String(100))
+    expires_at: Mapped[dt.datetime | None]  # refused from then on (401), like a revoked one
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
     last_used_at: Mapped[dt.datetime | None]
     revoked_at: Mapped[dt.datetime | None]

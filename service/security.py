@@ -38,9 +38,11 @@ def check_agent_name(name: str) -> str:
     return name
 
 
-def create_token(session: Session, name: str, scope: str = "write", agent: str | None = None) -> tuple[Token, str]:
+def create_token(session: Session, name: str, scope: str = "write", agent: str | None = None,
+                 expires_at=None) -> tuple[Token, str]:
     """Store a new token; return the row and the token itself (shown once, never stored). With
-    ``agent``, a token that may register and write only that agent's devices and runs."""
+    ``agent``, a token that may register and write only that agent's devices and runs; with
+    ``expires_at`` (an aware datetime), one refused from then on."""
     name = name.strip()
     if not name or len(name) > 100:
         raise ValueError("a token needs a name of 1 to 100 characters")
@@ -51,18 +53,20 @@ def create_token(session: Session, name: str, scope: str = "write", agent: str |
         if scope != "write":
             raise ValueError("an agent's token writes (its devices and runs): it cannot be read-only")
     raw = PREFIX + secrets.token_urlsafe(32)
-    row = Token(name=name, prefix=raw[:10], hash=hash_token(raw), scope=scope, agent=agent)
+    row = Token(name=name, prefix=raw[:10], hash=hash_token(raw), scope=scope, agent=agent, expires_at=expires_at)
     session.add(row)
     session.flush()
     return row, raw
 
 
 def lookup(session: Session, raw: str) -> Token | None:
-    """The live (not revoked) token with this value, or None."""
+    """The live (not revoked, not expired) token with this value, or None."""
     tok = session.scalar(select(Token).where(Token.hash == hash_token(raw)))
     if tok is None or tok.revoked_at is not None:
         return None
     now = utcnow()
+    if tok.expires_at is not None and now >= tok.expires_at:
+        return None
     if tok.last_used_at is None or (now - tok.last_used_at).total_seconds() > 60:
         tok.last_used_at = now  # coarse, so 50 concurrent readers do not all write
         session.commit()

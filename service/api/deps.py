@@ -53,7 +53,7 @@ def _token(session: Session, creds: HTTPAuthorizationCredentials | None) -> Toke
         raise _unauthorized("missing API token: send 'Authorization: Bearer TOKEN' (imunoise token create --name NAME)")
     tok = lookup(session, creds.credentials)
     if tok is None:
-        raise _unauthorized("invalid or revoked API token")
+        raise _unauthorized("invalid, expired or revoked API token")
     return tok
 
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import sys
 
+from imunoise.service.cli import finite_float
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -22,6 +24,8 @@ def register(sub) -> None:
                         description="Create a token and print it as the last line of the output (shown only this once).")
     c.add_argument("--name", required=True, help="who or what uses it (a person, a script, a lab machine)")
     c.add_argument("--read-only", action="store_true", help="a token that can only read (writes get 403)")
+    c.add_argument("--expires", type=finite_float, metavar="DAYS", default=None,
+                   help="refuse the token (401) DAYS days from now (default: never)")
     c.add_argument("--agent", metavar="NAME", default=None,
                    help="a remote acquisition agent's token: it may register and write only the devices and runs of "
                         "agent NAME (anything else gets 403); give it to `imunoise agent --token`")
@@ -45,15 +49,26 @@ def run(args) -> int:
     db.upgrade()
     with db.session_scope() as s:
         if args.token_command == "create":
-            row, raw = create_token(s, args.name, "read" if args.read_only else "write", agent=args.agent)
+            expires = None
+            if args.expires is not None:
+                import datetime as dt
+
+                if not args.expires > 0:
+                    raise ValueError(f"--expires {args.expires:g}: give a positive number of days")
+                expires = utcnow() + dt.timedelta(days=args.expires)
+            row, raw = create_token(s, args.name, "read" if args.read_only else "write", agent=args.agent,
+                                    expires_at=expires)
             kind = f"agent {row.agent!r}'s" if row.agent else row.scope
             print(f"created {kind} token {row.id} ({row.name!r}); it is shown only now:", file=sys.stderr)
             print(raw)
         elif args.token_command == "list":
             for t in s.scalars(select(Token).order_by(Token.id)):
-                state = "revoked" if t.revoked_at else "active"
+                expired = t.expires_at is not None and utcnow() >= t.expires_at
+                state = "revoked" if t.revoked_at else "expired" if expired else "active"
                 used = t.last_used_at.isoformat(timespec="seconds") if t.last_used_at else "never"
                 agent = f"  agent {t.agent}" if t.agent else ""
+                if t.expires_at is not None:
+                    agent += f"  expires {t.expires_at.isoformat(timespec='seconds')}"
                 print(f"{t.id:4d}  {t.prefix}...  {t.scope:5s}  {state:7s}  last used {used}  {t.name}{agent}")
         else:
             from imunoise.service.schemas import ID_MAX

@@ -99,7 +99,7 @@ class Server:
         self.proc: subprocess.Popen | None = None
         self.token = self.new_token("tests")
 
-    def new_token(self, name: str, *extra: str, agent: str | None = None) -> str:
+    def new_token(self, name: str, *extra: str, agent: str | None = None, expires_at=None) -> str:
         """A token made in this process (as `imunoise token create` makes it, without its start-up
         time; test_cli runs the command itself)."""
         from sqlalchemy.orm import Session
@@ -112,7 +112,8 @@ class Server:
         try:
             db.upgrade(eng)
             with Session(eng) as s:
-                _, raw = create_token(s, name, "read" if "--read-only" in extra else "write", agent=agent)
+                _, raw = create_token(s, name, "read" if "--read-only" in extra else "write", agent=agent,
+                                      expires_at=expires_at)
                 s.commit()
         finally:
             eng.dispose()

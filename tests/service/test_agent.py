@@ -249,9 +249,16 @@ def test_segments_are_idempotent_and_tokens_are_scoped(lab, tmp_path):
     r = c.post(f"/api/v1/runs/{rid}/complete", json={"segments": 2, "counters": {"frames_ok": 3}}, headers=A)
     assert r.status_code == 200 and r.json()["state"] == "uploading"
     assert r.json()["counters"]["segments_received"] == 1 and r.json()["counters"]["segments_total"] == 2
-    # a revoked token: 401
+    # a revoked token: 401; an expired one too
     subprocess.run([str(BIN), "token", "revoke", "lab3"], env={**srv.env}, check=True, capture_output=True)
     assert c.post("/api/v1/agents/lab3/heartbeat", json={}, headers=O).status_code == 401
+    import datetime as dt
+
+    old = srv.new_token("lab2-old", agent="lab2", expires_at=dt.datetime.now(dt.timezone.utc) - dt.timedelta(seconds=1))
+    r = c.post("/api/v1/agents/lab2/heartbeat", json={}, headers={"Authorization": f"Bearer {old}"})
+    assert r.status_code == 401 and "expired" in r.json()["detail"]
+    soon = srv.new_token("lab2-new", agent="lab2", expires_at=dt.datetime.now(dt.timezone.utc) + dt.timedelta(days=1))
+    assert c.post("/api/v1/agents/lab2/heartbeat", json={}, headers={"Authorization": f"Bearer {soon}"}).status_code == 200
 
 
 def test_token_create_agent_and_serve_https(tmp_path):

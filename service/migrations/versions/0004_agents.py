@@ -1,4 +1,4 @@
-"""remote acquisition agents: devices.agent, agent_seen_at, agent_status; tokens.agent; runs.analysis_options; run_segments
+"""remote acquisition agents: devices.agent, agent_seen_at, agent_status; tokens.agent, expires_at; runs.analysis_options; run_segments
 
 Revision ID: 0004
 Revises: 0003
@@ -25,6 +25,7 @@ def upgrade() -> None:
         batch_op.create_index(batch_op.f('ix_devices_agent'), ['agent'], unique=False)
     with op.batch_alter_table('tokens', schema=None) as batch_op:
         batch_op.add_column(sa.Column('agent', sa.String(length=100), nullable=True))
+        batch_op.add_column(sa.Column('expires_at', sa.DateTime(timezone=True), nullable=True))
     with op.batch_alter_table('runs', schema=None) as batch_op:
         batch_op.add_column(sa.Column('analysis_options', sa.JSON(), nullable=True))
     op.create_table(
@@ -51,6 +52,7 @@ def downgrade() -> None:
     with op.batch_alter_table('runs', schema=None) as batch_op:
         batch_op.drop_column('analysis_options')
     with op.batch_alter_table('tokens', schema=None) as batch_op:
+        batch_op.drop_column('expires_at')
         batch_op.drop_column('agent')
     with op.batch_alter_table('devices', schema=None) as batch_op:
         batch_op.drop_index(batch_op.f('ix_devices_agent'))
