@@ -17,6 +17,9 @@ in its spool, and talks to the service only over HTTP (httpx; ``acquisition`` ne
   ``interrupted`` (the recorder lost at most its last second, its own bound);
 - when the service is unreachable or a request fails, recording goes on into the spool and the
   uploads wait, retried with a growing back-off (0.5 s to 30 s); ``upload_retries`` counts them;
+- the HTTP client is httpx, whose transport retries a failed connection once; the waits between
+  attempts are the agent's own back-off (not a retrying library's), because a request must never
+  hold up the loop that watches the recorders and the spool;
 - ``spool_max``: when the spool holds more, the recordings are stopped (reason ``spool_full``, said
   on stderr and to the service); a file the service has not confirmed is never deleted. Confirmed
   files are deleted once the service says the run is done, unless ``keep``.

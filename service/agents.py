@@ -111,13 +111,16 @@ def maybe_done(session, run: Run) -> None:
     total = (run.counters or {}).get("segments_total")
     n = session.scalar(select(func.count()).select_from(RunSegment).where(RunSegment.run_id == run.id))
     run.counters = {**(run.counters or {}), "segments_received": int(n)}
+    if total is not None:  # "uploading, with the count pending"
+        run.counters = {**run.counters, "segments_pending": max(0, int(total) - int(n))}
     if run.state != "uploading" or total is None or n < total:
         session.commit()
         return
     keep = dict(run.counters)
     e = read_back(run, keep)
     run.counters = {**(run.counters or {}), **{k: keep[k] for k in ("segments_total", "segments_received",
-                                                                     "upload_retries", "agent_state") if k in keep}}
+                                                                     "segments_pending", "upload_retries",
+                                                                     "agent_state") if k in keep}}
     agent_state = keep.get("agent_state", "done")
     if e is not None and n:
         run.state, run.error = "failed", f"the recording cannot be read: {' '.join(str(e).split())[:300]}"

@@ -248,7 +248,8 @@ def test_segments_are_idempotent_and_tokens_are_scoped(lab, tmp_path):
     # complete with two segments announced, one received: uploading, with the count pending
     r = c.post(f"/api/v1/runs/{rid}/complete", json={"segments": 2, "counters": {"frames_ok": 3}}, headers=A)
     assert r.status_code == 200 and r.json()["state"] == "uploading"
-    assert r.json()["counters"]["segments_received"] == 1 and r.json()["counters"]["segments_total"] == 2
+    cnt = r.json()["counters"]
+    assert (cnt["segments_received"], cnt["segments_total"], cnt["segments_pending"], cnt["frames_ok"]) == (1, 2, 1, 3)
     # a revoked token: 401; an expired one too
     subprocess.run([str(BIN), "token", "revoke", "lab3"], env={**srv.env}, check=True, capture_output=True)
     assert c.post("/api/v1/agents/lab3/heartbeat", json={}, headers=O).status_code == 401
@@ -378,6 +379,8 @@ def test_kill_9_of_the_agent_loses_at_most_a_second_and_the_restart_delivers_the
         sim.stop()
     run = c.get(f"/api/v1/runs/{rid}").json()
     assert run["state"] == "interrupted", run
+    # confirmed and done: the spool lets its files go (no --keep)
+    assert not list((tmp_path / "spool" / f"run-{rid}" / "data").glob("*.parquet"))
     lost = sent - run["samples"]
     assert -RATE <= lost <= RATE * 1.0 + 20, f"kill -9 lost {lost} samples ({lost / RATE:.2f} s)"
     assert "interrupted by the agent's own end" in (tmp_path / "agent.log").read_text()
@@ -433,6 +436,7 @@ def test_a_full_spool_stops_the_recording_and_says_why(lab, tmp_path):
         sim.stop()
     run = c.get(f"/api/v1/runs/{rid}").json()
     assert "spool_full" in run["error"] and run["samples"] > 0  # what it recorded is kept and delivered
+    assert "spool_full" in (tmp_path / "agent.log").read_text()
     assert run["counters"]["segments_received"] == run["counters"]["segments_total"]
 
 
