@@ -12,6 +12,9 @@ large and whose parts can be read alone:
   small temporary file (the same parsing and error messages); the rows are counted by scanning
   the file for line ends (constant memory).
 
+* run directories: every data file's footer (rows, columns) and the times of the first and the
+  last row groups (a run of many hours is not read back whole when it ends);
+
 Other formats are read whole: NumPy files are memory-mapped, and the IMU samples of a bag or a
 flight log are a small part of it. For a described-from-parts file, ``duration_s`` is samples /
 rate (a gap in the middle is found by the analysis, which reads everything) and
@@ -57,6 +60,12 @@ def describe(path, format: str | None = None, *, full_read_bytes: int = FULL_REA
         options = io.check_options(path, fmt, options)
     p = Path(path)
     size = p.stat().st_size if p.is_file() else 0
+    if fmt == "rundir" and not options:
+        from imunoise.analysis.io import rundir
+
+        size = sum(f.stat().st_size for _a, _b, f in rundir.data_files(p))
+        if size > full_read_bytes:
+            return _rundir(p)
     if size > full_read_bytes and fmt == "parquet":
         return _parquet(p, options)
     if size > full_read_bytes and fmt in _TEXT:
@@ -81,6 +90,39 @@ def _parquet(p: Path, options: dict) -> dict:
         if tail.channels != head.channels:  # pragma: no cover - one schema per file
             raise InputError(p, "row groups disagree on the channels")
     return _summary(head, "parquet", "footer, first and last row groups", samples=md.num_rows)
+
+
+def _rundir(p: Path) -> dict:
+    """A large run directory from its data files' footers (rows, columns) and the times of its
+    first and last row groups: what a recording of many hours ends with, without reading it."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io import rundir
+    from imunoise.analysis.types import CHANNELS
+
+    rows, readable = 0, []
+    for _a, _b, f in rundir.data_files(p):
+        try:
+            md = pq.read_metadata(f)
+        except Exception:  # noqa: BLE001 - the reader skips such a file too
+            continue
+        if all(c in md.schema.to_arrow_schema().names for c in ("t", *CHANNELS)) and md.num_rows:
+            rows += md.num_rows
+            readable.append((f, md))
+    if not readable:
+        return _summary(rundir.read(p), "rundir", "all")  # the reader says what is wrong
+    f0, md0 = readable[0]
+    t0 = pq.ParquetFile(f0).read_row_group(0, columns=["t"]).column("t").to_numpy()
+    fl, mdl = readable[-1]
+    tl = pq.ParquetFile(fl).read_row_group(mdl.num_row_groups - 1, columns=["t"]).column("t").to_numpy()
+    d = np.diff(t0)
+    d = d[d > 0]
+    rate = 1.0 / float(np.median(d)) if d.size else None
+    span = float(tl[-1] - t0[0]) if len(tl) and len(t0) else None
+    return {"format": "rundir", "samples": int(rows), "channels": list(CHANNELS), "rate_hz": rate,
+            "duration_s": None if rate is None or span is None else span + 1.0 / rate,
+            "validated": "footers, first and last row groups"}
 
 
 def _count_lines(mm) -> int:

@@ -326,3 +326,18 @@ def test_a_run_whose_files_overlap_is_read_whole_and_says_why(messy_recording, t
     run2 = _run_dir(tmp_path / "b", messy_recording, 3)  # times repeated (rows written twice)
     doc = analyze_path(str(run2), memory_limit=1)
     assert doc["engine"]["path"] == "in_memory" and "do not increase" in doc["engine"]["reason"]
+
+
+def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
+    """What the service reads back when a recording ends (describe): a run over FULL_READ_BYTES
+    from its files' footers and the first and last row groups' times, as the full read says."""
+    from imunoise.analysis.io._describe import describe
+
+    t, data, _ = _base(300_000, 200.0, 5)
+    run = _run_dir(tmp_path, Recording(t, data, SIX, None, "", {}), 4)
+    full = describe(run, "rundir")
+    parts = describe(run, "rundir", full_read_bytes=1000)
+    assert full["validated"] == "all" and parts["validated"] == "footers, first and last row groups"
+    assert parts["samples"] == full["samples"] == 300_000 and parts["channels"] == full["channels"]
+    assert parts["rate_hz"] == pytest.approx(full["rate_hz"], rel=1e-9)
+    assert parts["duration_s"] == pytest.approx(full["duration_s"], rel=1e-9)
