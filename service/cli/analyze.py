@@ -261,9 +261,14 @@ def run(args) -> int:
             raise ValueError(f"{flag} needs a value ({'a format name' if flag == '--format' else 'a file name'}), not {v!r}")
     read_options = _reader_options(args)  # a bad -O fails before any work
     from imunoise.analysis import budget
-    from imunoise.service.config import settings
 
-    memory_limit = args.memory_limit if args.memory_limit is not None else settings.memory_limit
+    memory_limit = args.memory_limit
+    # the settings object costs ~80 ms of imports (pydantic-settings), a tenth of a 12 h analysis:
+    # read only where the variable is set (settings are case-insensitive, as the environment may be)
+    if memory_limit is None and any(k.upper() == "IMUNOISE_MEMORY_LIMIT" for k in os.environ):
+        from imunoise.service.config import settings
+
+        memory_limit = settings.memory_limit
     budget.resolve(memory_limit)  # a bad size fails before any work
     thermal = _thermal_options(args)
     if not os.path.exists(args.file):

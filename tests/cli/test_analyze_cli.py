@@ -126,6 +126,16 @@ def test_memory_limit_chooses_the_path_and_a_bad_size_is_one_line(csv_file, tmp_
         got = docs["1M"]["channels"][c]
         assert got["n"] == ch["n"] and got["edf"] == pytest.approx(ch["edf"], rel=1e-12)
         assert got["adev"] == pytest.approx(ch["adev"], rel=1e-12)
+    # IMUNOISE_MEMORY_LIMIT is the command's default too (the flag wins)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IMUNOISE_")}
+    j = tmp_path / "env.json"
+    r = subprocess.run([str(BIN), "analyze", str(csv_file), "--json", str(j), "-q"], capture_output=True, text=True,
+                       env={**env, "IMUNOISE_MEMORY_LIMIT": "1M"}, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(j.read_text())["engine"]["path"] == "chunked"
+    r = subprocess.run([str(BIN), "analyze", str(csv_file), "--json", str(j), "-q", "--memory-limit", "64G"],
+                       capture_output=True, text=True, env={**env, "IMUNOISE_MEMORY_LIMIT": "1M"}, timeout=300)
+    assert r.returncode == 0 and json.loads(j.read_text())["engine"]["path"] == "in_memory"
     r = run(csv_file, "--memory-limit", "lots")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip().count("\n") == 0 and "memory limit 'lots'" in r.stderr
