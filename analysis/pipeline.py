@@ -52,6 +52,8 @@ from imunoise.analysis.types import SI_UNIT, Recording, sensor_of
 
 SCHEMA = "imunoise.analysis/1"
 CONFIDENCE = 0.95
+#: the options of :func:`analyze` and :func:`analyze_chunked` (any other is a TypeError)
+OPTIONS = frozenset({"channels", "trim_warmup", "full_scale", "taus", "max_tau_fraction", "fit_lines", "terms"})
 
 
 def _f(x):
@@ -271,8 +273,7 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     from imunoise.analysis.noise import checks as _checks
 
     consume = bool(options.pop("_consume", False))  # analyze_path's own recording: samples may be overwritten
-    known = {"channels", "trim_warmup", "full_scale", "taus", "max_tau_fraction", "fit_lines", "terms"}
-    unknown = set(options) - known
+    unknown = set(options) - OPTIONS
     if unknown:
         raise TypeError(f"analyze() got unknown option(s): {', '.join(sorted(unknown))}")
     prog = _Progress(progress)
@@ -347,8 +348,7 @@ def analyze_chunked(chunked, *, progress=None, spool_dir=None, **options) -> dic
     from imunoise.analysis.deviation.stream import stream_oadev
     from imunoise.analysis.noise.chunked import prepare_chunked
 
-    known = {"channels", "trim_warmup", "full_scale", "taus", "max_tau_fraction", "fit_lines", "terms"}
-    unknown = set(options) - known
+    unknown = set(options) - OPTIONS
     if unknown:
         raise TypeError(f"analyze_chunked() got unknown option(s): {', '.join(sorted(unknown))}")
     prog = _Progress(progress)
@@ -578,27 +578,22 @@ def _calibrated(chunked, calibration):
 
 def _analyze_path(path, format, io, ropts, progress, calibration, options):
     chunked, engine = _chunked_path(path, format, io, ropts, options)
+    sub = None if progress is None else (lambda frac, msg: progress(0.05 + 0.95 * frac, msg))
     if chunked is not None:
         if calibration is not None:
             chunked = _calibrated(chunked, calibration)
-
-        def sub_c(frac, msg):
-            if progress is not None:
-                progress(0.05 + 0.95 * frac, msg)
-
-        doc = analyze_chunked(chunked, progress=sub_c if progress is not None else None, **options)
+        doc = analyze_chunked(chunked, progress=sub, **options)
         if not doc.get("source"):
             doc["source"] = str(path)
-        if calibration is not None:
-            doc["calibration"] = str(calibration)
-        doc["engine"] = engine
-        return doc
-    doc = _analyze_path_memory(path, format, io, ropts, progress, calibration, options)
+    else:
+        doc = _analyze_path_memory(path, format, io, ropts, sub, calibration, options)
+    if calibration is not None:
+        doc["calibration"] = str(calibration)
     doc["engine"] = engine
     return doc
 
 
-def _analyze_path_memory(path, format, io, ropts, progress, calibration, options):
+def _analyze_path_memory(path, format, io, ropts, sub, calibration, options):
     rec = io.read(path, format, **ropts)
     if calibration is not None:
         try:
@@ -610,18 +605,10 @@ def _analyze_path_memory(path, format, io, ropts, progress, calibration, options
     if not rec.source:
         rec.source = str(path)
 
-    def sub(frac, msg):
-        if progress is not None:
-            progress(0.05 + 0.95 * frac, msg)
-
     thermal = options.pop("by_temperature", None)
     if thermal is not None:  # per temperature (imunoise.thermal/1), the same options for each segment
         from imunoise.analysis.thermal import analyze_by_temperature
 
-        doc = analyze_by_temperature(rec, progress=sub if progress is not None else None, **thermal, **options)
-    else:
-        # the recording is ours: its samples may become the phase (no second array of their size)
-        doc = analyze(rec, progress=sub if progress is not None else None, _consume=True, **options)
-    if calibration is not None:
-        doc["calibration"] = str(calibration)
-    return doc
+        return analyze_by_temperature(rec, progress=sub, **thermal, **options)
+    # the recording is ours: its samples may become the phase (no second array of their size)
+    return analyze(rec, progress=sub, _consume=True, **options)

@@ -644,6 +644,29 @@ def _gyro_units_check(ev: dict) -> Check:
     return Check("gyro_units", "info", msg, data=ev)
 
 
+def select_channels(names: tuple, channels) -> tuple[list, list]:
+    """``(want, idx)``: the channels asked for (a sequence or a comma-separated string; default all)
+    and their columns; ImunoiseError for one the recording lacks or a name neither gyro nor accel."""
+    if channels is not None:
+        want = [c.strip() for c in (channels.split(",") if isinstance(channels, str) else channels) if c.strip()]
+        missing = [c for c in want if c not in names]
+        if missing:
+            raise ImunoiseError(f"no channel {', '.join(missing)} in the recording (it has {', '.join(names)})")
+        idx = [names.index(c) for c in want]
+    else:
+        want, idx = list(names), list(range(len(names)))
+    for c in want:
+        sensor_of(c)  # raises for a name that is neither gyro nor accel
+    return want, idx
+
+
+def _read_as_check(meta: dict, checks: list) -> None:
+    inferred = meta.get("inferred")
+    if isinstance(inferred, dict) and inferred:  # what a reader guessed (generic CSV): columns, units
+        checks.append(Check("read_as", "info", "read as: " + "; ".join(f"{k} = {v}" for k, v in inferred.items()),
+                            data={"inferred": {str(k): str(v) for k, v in inferred.items()}}))
+
+
 # --------------------------------------------------------------------------- findings
 # (shared by prepare and the chunked checks: the same messages from the same numbers)
 
@@ -844,26 +867,14 @@ def prepare(
     """
     checks: list[Check] = []
     names = tuple(recording.channels)
-    if channels is not None:
-        want = [c.strip() for c in (channels.split(",") if isinstance(channels, str) else channels) if c.strip()]
-        missing = [c for c in want if c not in names]
-        if missing:
-            raise ImunoiseError(f"no channel {', '.join(missing)} in the recording (it has {', '.join(names)})")
-        idx = [names.index(c) for c in want]
-    else:
-        want, idx = list(names), list(range(len(names)))
-    for c in want:
-        sensor_of(c)  # raises for a name that is neither gyro nor accel
+    want, idx = select_channels(names, channels)
     t = recording.t
     temp = None if recording.temp is None else np.asarray(recording.temp, dtype=float)
     data = recording.data if idx == list(range(len(names))) else recording.data[:, idx]
     if data.dtype != np.float64:
         data = data.astype(np.float64)
     n = len(t)
-    inferred = recording.meta.get("inferred")
-    if isinstance(inferred, dict) and inferred:  # what a reader guessed (generic CSV): columns, units
-        checks.append(Check("read_as", "info", "read as: " + "; ".join(f"{k} = {v}" for k, v in inferred.items()),
-                            data={"inferred": {str(k): str(v) for k, v in inferred.items()}}))
+    _read_as_check(recording.meta, checks)
     rate, breaks, drop = _timestamps(t, data, checks)
     src = None  # input row of each row, where rows were dropped or interpolated ones inserted
     if drop.size:

@@ -26,6 +26,7 @@ yields, for as many reads as the deviation engine needs.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -34,7 +35,6 @@ import numpy as np
 from imunoise.analysis.errors import ImunoiseError
 from imunoise.analysis.noise import _kernels
 from imunoise.analysis.noise import checks as C
-from imunoise.analysis.types import sensor_of
 
 #: rows per block the checks work on (whole 1 s windows; about 48 MB for six channels)
 BLOCK_ROWS = 1 << 20
@@ -250,18 +250,9 @@ def _fill(body: tuple, whole: tuple, pd: int, rows: _Rows, g: int):
 # --------------------------------------------------------------------------- the timestamps
 
 
-def _head(chunked, limit: int) -> np.ndarray:
-    """The first ``limit`` timestamps (all of them where there are fewer)."""
-    got, n = [], 0
-    for ch in chunked():
-        got.append(np.asarray(ch.t[: limit - n], dtype=np.float64))
-        n += len(got[-1])
-        if n >= limit:
-            break
-    return np.concatenate(got) if got else np.zeros(0)
-
-
 def _head_of(ts: Iterator[np.ndarray], limit: int) -> np.ndarray:
+    """The first ``limit`` timestamps of the blocks ``ts`` (all of them where there are fewer);
+    the blocks after those are not read."""
     got, n = [], 0
     for t in ts:
         got.append(t[: limit - n])
@@ -552,27 +543,16 @@ def prepare_chunked(chunked, *, channels=None, trim_warmup: bool = False, full_s
     """
     checks: list = []
     names = tuple(chunked.channels)
-    if channels is not None:
-        want = [c.strip() for c in (channels.split(",") if isinstance(channels, str) else channels) if c.strip()]
-        missing = [c for c in want if c not in names]
-        if missing:
-            raise ImunoiseError(f"no channel {', '.join(missing)} in the recording (it has {', '.join(names)})")
-        idx = [names.index(c) for c in want]
-    else:
-        want, idx = list(names), list(range(len(names)))
-    for c in want:
-        sensor_of(c)
+    want, idx = C.select_channels(names, channels)
     idx_sel = None if idx == list(range(len(names))) else idx
-    first_chunk = next(iter(chunked()))
+    # read 0: the first block's metadata, and the first million intervals for the median interval
+    blocks = iter(chunked())
+    first_chunk = next(blocks)
     meta, source = dict(first_chunk.meta), first_chunk.source
-    inferred = meta.get("inferred")
-    if isinstance(inferred, dict) and inferred:
-        checks.append(C.Check("read_as", "info", "read as: " + "; ".join(f"{k} = {v}" for k, v in inferred.items()),
-                              data={"inferred": {str(k): str(v) for k, v in inferred.items()}}))
-
-    # read 0: the first million intervals, for the median interval
-    head = _head(chunked, C.HEAD_INTERVALS + 1)
+    C._read_as_check(meta, checks)
     ts = lambda: (np.asarray(c.t, dtype=np.float64) for c in chunked())  # noqa: E731
+    head = _head_of((np.asarray(c.t, dtype=np.float64) for c in itertools.chain([first_chunk], blocks)),
+                    C.HEAD_INTERVALS + 1)
     pos = _kernels.positive_intervals(np.ascontiguousarray(head), len(head)) if len(head) >= 2 else np.zeros(0)
     if pos.size == 0 and len(head) > C.HEAD_INTERVALS:  # none in the first million: all of them, as prepare
         pos = _all_positive(ts)
