@@ -101,15 +101,9 @@ def _rundir(p: Path) -> dict:
     from imunoise.analysis.io import rundir
     from imunoise.analysis.types import CHANNELS
 
-    rows, readable = 0, []
-    for _a, _b, f in rundir.data_files(p):
-        try:
-            md = pq.read_metadata(f)
-        except Exception:  # noqa: BLE001 - the reader skips such a file too
-            continue
-        if all(c in md.schema.to_arrow_schema().names for c in ("t", *CHANNELS)) and md.num_rows:
-            rows += md.num_rows
-            readable.append((f, md))
+    found, _ = rundir.footers(rundir.data_files(p))
+    readable = [(f, md) for f, md, _have in found if md.num_rows]
+    rows = sum(md.num_rows for _f, md in readable)
     if not readable:
         return _summary(rundir.read(p), "rundir", "all")  # the reader says what is wrong
     f0, md0 = readable[0]

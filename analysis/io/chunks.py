@@ -151,7 +151,6 @@ def _rundir(path, opts) -> Chunked:
 
     from imunoise.analysis.io import rundir
     from imunoise.analysis.io._common import check_claim
-    from imunoise.analysis.io._parquet_plain import footer_problem
     from imunoise.analysis.types import CHANNELS
 
     extra = {k for k, v in opts.items() if k != "progress" and v not in (None, False)}
@@ -161,22 +160,9 @@ def _rundir(path, opts) -> Chunked:
     run = Path(path)
     man = rundir.read_manifest(run)
     files = rundir.data_files(run)
-    usable, skipped, rows, last_max = [], [], 0, -np.inf
-    for _a, _b, f in files:  # the footers, as the reader's first pass looks at them
-        bad = footer_problem(f)
-        if bad:
-            skipped.append({"file": f.name, "problem": f"damaged Parquet footer: {bad}"})
-            continue
-        try:
-            md = pq.read_metadata(f)
-            have = set(md.schema.to_arrow_schema().names)
-        except Exception as e:  # noqa: BLE001 - the reader's own handling
-            skipped.append({"file": f.name, "problem": " ".join(str(e).split())[:200]})
-            continue
-        missing = [c for c in ("t", *CHANNELS) if c not in have]
-        if missing:
-            skipped.append({"file": f.name, "problem": f"missing columns {', '.join(missing)}"})
-            continue
+    found, skipped = rundir.footers(files)
+    usable, rows, last_max = [], 0, -np.inf
+    for f, md, have in found:  # the times' ranges: the row groups follow each other
         ti = md.schema.to_arrow_schema().names.index("t")
         for g in range(md.num_row_groups):
             st = md.row_group(g).column(ti).statistics
@@ -280,17 +266,10 @@ def size_of(path, format: str) -> tuple[int, int]:
         names = set(md.schema.to_arrow_schema().names)
         return int(md.num_rows), max(1, len(names - {"t", "time", "timestamp", "temp"}))
     if format == "rundir":
-        import pyarrow.parquet as pq
-
         from imunoise.analysis.io import rundir
 
-        rows = 0
-        for _a, _b, f in rundir.data_files(path):
-            try:
-                rows += pq.read_metadata(f).num_rows
-            except Exception:  # noqa: BLE001 - the reader reports it
-                pass
-        return rows, 6
+        found, _ = rundir.footers(rundir.data_files(path))
+        return sum(md.num_rows for _f, md, _have in found), 6
     if format == "npy":
         arr = np.load(str(path), mmap_mode="r")
         shape = arr.shape

@@ -123,6 +123,34 @@ def _segments(run: Path, segments) -> set:
     return out
 
 
+def footers(files) -> tuple[list, list]:
+    """``([(path, metadata, column names)], skipped)``: the data files (as :func:`data_files`
+    lists them) whose footers read and that hold ``t`` and the six channels, and for each other
+    ``{"file", "problem"}``; nothing but the footers is read."""
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io._parquet_plain import footer_problem
+
+    found, skipped = [], []
+    for _a, _b, f in files:
+        bad = footer_problem(f)  # before pyarrow's metadata accessors, which abort on these
+        if bad:
+            skipped.append({"file": f.name, "problem": f"damaged Parquet footer: {bad}"})
+            continue
+        try:
+            md = pq.read_metadata(f)
+            have = set(md.schema.to_arrow_schema().names)
+        except Exception as e:  # noqa: BLE001 - ArrowException, OSError, UnicodeDecodeError (a damaged footer)
+            skipped.append({"file": f.name, "problem": " ".join(str(e).split())[:200]})
+            continue
+        missing = [c for c in ("t", *CHANNELS) if c not in have]
+        if missing:
+            skipped.append({"file": f.name, "problem": f"missing columns {', '.join(missing)}"})
+            continue
+        found.append((f, md, have))
+    return found, skipped
+
+
 def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     """Read every sample of a run directory.
 
@@ -151,30 +179,12 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     man = read_manifest(run)
     files = data_files(run)
     want = None if segments is None else _segments(run, segments)
-    skipped = []
     extra = ("device_time", "counter", "host_mono", "host_wall", "segment") if host_time else ("segment",)
     cols = ["t", *CHANNELS, "temp", *extra]
     # first pass: footers only (rows, columns), so the arrays are allocated once
-    usable, upper = [], 0
-    for _a, _b, f in files:
-        from imunoise.analysis.io._parquet_plain import footer_problem
-
-        bad = footer_problem(f)  # before pyarrow's metadata accessors, which abort on these
-        if bad:
-            skipped.append({"file": f.name, "problem": f"damaged Parquet footer: {bad}"})
-            continue
-        try:
-            md = pq.read_metadata(f)
-            have = set(md.schema.to_arrow_schema().names)
-        except Exception as e:  # noqa: BLE001 - ArrowException, OSError, UnicodeDecodeError (a damaged footer)
-            skipped.append({"file": f.name, "problem": " ".join(str(e).split())[:200]})
-            continue
-        missing = [c for c in ("t", *CHANNELS) if c not in have]
-        if missing:
-            skipped.append({"file": f.name, "problem": f"missing columns {', '.join(missing)}"})
-            continue
-        usable.append((f, [c for c in cols if c in have]))
-        upper += md.num_rows
+    found, skipped = footers(files)
+    usable = [(f, [c for c in cols if c in have]) for f, _md, have in found]
+    upper = sum(md.num_rows for _f, md, _have in found)
     if usable:  # the footers' row counts against the files' sizes, before the arrays are allocated
         from imunoise.analysis.io._common import check_claim
 
