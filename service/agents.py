@@ -13,7 +13,7 @@ from sqlalchemy import func, select
 
 from imunoise.service import db
 from imunoise.service.config import settings
-from imunoise.service.models import Analysis, Device, Run, RunSegment, ScheduleRun, utcnow
+from imunoise.service.models import Device, Run, RunSegment, utcnow
 
 #: an agent not heard from for this long is offline (it beats every 5 s at most)
 ONLINE_S = 15.0
@@ -106,7 +106,7 @@ def start_agent_run(session, dev: Device, duration_s, *, analyse: bool = False, 
 def maybe_done(session, run: Run) -> None:
     """``done`` (or failed) once every data file the agent announced has arrived; then read back
     and analysed if asked."""
-    from imunoise.service.recording import read_back
+    from imunoise.service.recording import after_recording, read_back
 
     total = (run.counters or {}).get("segments_total")
     n = session.scalar(select(func.count()).select_from(RunSegment).where(RunSegment.run_id == run.id))
@@ -128,19 +128,7 @@ def maybe_done(session, run: Run) -> None:
         run.state, run.error = "failed", run.error or "the agent recorded no data file"
     else:
         run.state = "interrupted" if agent_state == "interrupted" else ("failed" if agent_state == "failed" else "done")
-    aid = None
-    sr = session.get(ScheduleRun, run.schedule_run_id) if run.schedule_run_id else None
-    if run.analyse and run.state in ("done", "interrupted"):
-        a = Analysis(run_id=run.id, state="queued", progress=0.0, options=run.analysis_options or {}, message="queued",
-                     schedule_run_id=run.schedule_run_id)
-        session.add(a)
-        session.flush()
-        aid = a.id
-        if sr is not None:
-            sr.state, sr.analysis_id = "analysing", aid
-    elif sr is not None:
-        sr.state = "failed" if run.state == "failed" else "done"
-        sr.error, sr.finished_at = run.error, utcnow()
+    aid = after_recording(session, run, run.analysis_options or {}, run.state in ("done", "interrupted"), run.error)
     session.commit()
     threading.Thread(target=close_live, args=(run.id, run.state), name=f"live-close-{run.id}", daemon=True).start()
     if aid is not None:

@@ -110,6 +110,25 @@ def read_back(run: Run, counters: dict | None) -> Exception | None:
     return None
 
 
+def after_recording(s, run: Run, options: dict | None, ok: bool, error: str | None) -> int | None:
+    """A recording has ended (here or on an agent): its analysis queued where it asked for one and
+    ``ok``, its schedule's history moved on (analysing, or done / failed with ``error``). Returns
+    the analysis's id, for the caller to submit once the session is committed."""
+    sr = s.get(ScheduleRun, run.schedule_run_id) if run.schedule_run_id else None
+    if run.analyse and ok:
+        a = Analysis(run_id=run.id, state="queued", progress=0.0, options=options, message="queued",
+                     schedule_run_id=run.schedule_run_id)
+        s.add(a)
+        s.flush()
+        if sr is not None:
+            sr.state, sr.analysis_id = "analysing", a.id
+        return a.id
+    if sr is not None:
+        sr.state = "done" if ok else "failed"
+        sr.error, sr.finished_at = error, utcnow()
+    return None
+
+
 class Recordings:
     """The recorders running in this process, by run id."""
 
@@ -339,19 +358,7 @@ class Recordings:
             else:
                 run.stop_reason = "duration"
             final_state = run.state
-            sr = s.get(ScheduleRun, run.schedule_run_id) if run.schedule_run_id else None
-            aid = None
-            if run.analyse and not error:
-                a = Analysis(run_id=run.id, state="queued", progress=0.0, options=options, message="queued",
-                             schedule_run_id=run.schedule_run_id)
-                s.add(a)
-                s.flush()
-                aid = a.id
-                if sr is not None:
-                    sr.state, sr.analysis_id = "analysing", aid
-            elif sr is not None:
-                sr.state = "failed" if error else "done"
-                sr.error, sr.finished_at = error, utcnow()
+            aid = after_recording(s, run, options, not error, error)
         if live is not None:
             with self.lock:
                 self.live.pop(run_id, None)
