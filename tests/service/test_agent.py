@@ -11,6 +11,7 @@ reaches only its own agent's devices and runs (403), a revoked one nothing (401)
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -138,18 +139,29 @@ def _stop(p):
             p.wait(5)
 
 
+@contextlib.contextmanager
+def _agent_recording(srv, proxy, tmp_path, *extra, sim_s: float = 120.0):
+    """A simulated IMU on a pty and `imunoise agent` on it, through the proxy, with an agent token
+    of lab2's: ``(client, agent process, token, link, simulator)``; both stopped at the end."""
+    token = srv.new_token("lab2", agent="lab2")
+    link = tmp_path / "imu0"
+    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=sim_s, link=str(link), wait_for_reader=True)
+    sim.start()
+    agent, log = _agent(srv, proxy, tmp_path, token, link, *extra)
+    try:
+        yield srv.client(headers=srv.auth), agent, token, link, sim
+    finally:
+        _stop(agent)
+        log.close()
+        sim.stop()
+
+
 def test_a_cut_link_loses_nothing_and_the_run_equals_the_agents_own(lab, tmp_path):
     from imunoise.analysis import io
     from imunoise.analysis.pipeline import analyze_path
 
     srv, proxy = lab
-    token = srv.new_token("lab2", agent="lab2")
-    link = tmp_path / "imu0"
-    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
-    sim.start()
-    agent, log = _agent(srv, proxy, tmp_path, token, link, "--keep")
-    c = srv.client(headers=srv.auth)
-    try:
+    with _agent_recording(srv, proxy, tmp_path, "--keep") as (c, agent, token, link, sim):
         def device():
             devs = [d for d in c.get("/api/v1/devices").json() if d.get("agent") == "lab2"]
             return devs[0] if devs else None
@@ -174,10 +186,6 @@ def test_a_cut_link_loses_nothing_and_the_run_equals_the_agents_own(lab, tmp_pat
                         what="the agent's next heartbeat")
         st = c.get(f"/api/v1/devices/{dev['id']}").json()["status"]
         assert st["agent_online"] is True and st["segments_pending"] == 0 and st["recording"] is False
-    finally:
-        _stop(agent)
-        log.close()
-        sim.stop()
     assert out["counters"]["segments_received"] == out["counters"]["segments_total"] >= 2
     assert "upload_retries" in out["counters"]
     assert "service unreachable" in (tmp_path / "agent.log").read_text()  # the cut was felt
@@ -353,13 +361,7 @@ def _start_run(c, dev, duration_s):
 
 def test_kill_9_of_the_agent_loses_at_most_a_second_and_the_restart_delivers_the_rest(lab, tmp_path):
     srv, proxy = lab
-    token = srv.new_token("lab2", agent="lab2")
-    link = tmp_path / "imu0"
-    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
-    sim.start()
-    agent, log = _agent(srv, proxy, tmp_path, token, link)
-    c = srv.client(headers=srv.auth)
-    try:
+    with _agent_recording(srv, proxy, tmp_path) as (c, agent, token, link, sim):
         dev = _registered(c)
         rid = _start_run(c, dev, 60)
         time.sleep(6)
@@ -373,10 +375,6 @@ def test_kill_9_of_the_agent_loses_at_most_a_second_and_the_restart_delivers_the
         finally:
             _stop(agent2)
             log2.close()
-    finally:
-        _stop(agent)
-        log.close()
-        sim.stop()
     run = c.get(f"/api/v1/runs/{rid}").json()
     assert run["state"] == "interrupted", run
     # confirmed and done: the spool lets its files go (no --keep)
@@ -390,13 +388,7 @@ def test_a_service_killed_mid_run_loses_nothing(lab, tmp_path):
     from imunoise.analysis import io
 
     srv, proxy = lab
-    token = srv.new_token("lab2", agent="lab2")
-    link = tmp_path / "imu0"
-    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
-    sim.start()
-    agent, log = _agent(srv, proxy, tmp_path, token, link, "--keep")
-    c = srv.client(headers=srv.auth)
-    try:
+    with _agent_recording(srv, proxy, tmp_path, "--keep") as (c, agent, token, link, sim):
         dev = _registered(c)
         rid = _start_run(c, dev, 24)
         time.sleep(6)
@@ -406,10 +398,6 @@ def test_a_service_killed_mid_run_loses_nothing(lab, tmp_path):
         c = srv.client(headers=srv.auth)
         assert c.get(f"/api/v1/runs/{rid}").json()["state"] == "recording"
         wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "done", 60, what="done")
-    finally:
-        _stop(agent)
-        log.close()
-        sim.stop()
     run = c.get(f"/api/v1/runs/{rid}").json()
     mine = io.read(tmp_path / "spool" / f"run-{rid}")
     assert run["samples"] == len(mine) > 22 * RATE
@@ -417,23 +405,13 @@ def test_a_service_killed_mid_run_loses_nothing(lab, tmp_path):
 
 def test_a_full_spool_stops_the_recording_and_says_why(lab, tmp_path):
     srv, proxy = lab
-    token = srv.new_token("lab2", agent="lab2")
-    link = tmp_path / "imu0"
-    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=120.0, link=str(link), wait_for_reader=True)
-    sim.start()
-    agent, log = _agent(srv, proxy, tmp_path, token, link, "--spool-max", "200k")
-    c = srv.client(headers=srv.auth)
-    try:
+    with _agent_recording(srv, proxy, tmp_path, "--spool-max", "200k") as (c, agent, token, link, sim):
         dev = _registered(c)
         rid = _start_run(c, dev, 60)
         proxy.cut()  # nothing confirmed: the spool fills
         wait_for(lambda: "spool_full" in (tmp_path / "agent.log").read_text(), 40, what="spool_full")
         proxy.restore()
         wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "failed", 60, what="the run ended")
-    finally:
-        _stop(agent)
-        log.close()
-        sim.stop()
     run = c.get(f"/api/v1/runs/{rid}").json()
     assert "spool_full" in run["error"] and run["samples"] > 0  # what it recorded is kept and delivered
     assert "spool_full" in (tmp_path / "agent.log").read_text()
@@ -445,25 +423,17 @@ def test_a_stop_rule_on_an_agents_device_stops_it_from_the_service(tmp_path):
     once its stop rule is met the agent is told to stop (issue #18's rules on #20's devices)."""
     srv = Server(tmp_path / "data", None, live_interval_s="2", serial_ports="/dev/*,/tmp/*").start()
     proxy = Proxy(srv.port)
-    token = srv.new_token("lab2", agent="lab2")
-    link = tmp_path / "imu0"
-    sim = SimThread(protocol="vectornav", rate_hz=RATE, duration_s=180.0, link=str(link), wait_for_reader=True)
-    sim.start()
-    agent, log = _agent(srv, proxy, tmp_path, token, link)
-    c = srv.client(headers=srv.auth)
     try:
-        dev = _registered(c)
-        r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 150,
-                                         "stop_when": {"N": 0.3, "min_duration_s": 15}})
-        assert r.status_code == 201, r.text
-        rid = r.json()["id"]
-        wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "done", 90, what="stopped by its rule")
-        run = c.get(f"/api/v1/runs/{rid}").json()
-        live = c.get(f"/api/v1/runs/{rid}/live").json()
+        with _agent_recording(srv, proxy, tmp_path, sim_s=180.0) as (c, agent, token, link, sim):
+            dev = _registered(c)
+            r = c.post("/api/v1/runs", json={"device_id": dev["id"], "duration_s": 150,
+                                             "stop_when": {"N": 0.3, "min_duration_s": 15}})
+            assert r.status_code == 201, r.text
+            rid = r.json()["id"]
+            wait_for(lambda: c.get(f"/api/v1/runs/{rid}").json()["state"] == "done", 90, what="stopped by its rule")
+            run = c.get(f"/api/v1/runs/{rid}").json()
+            live = c.get(f"/api/v1/runs/{rid}/live").json()
     finally:
-        _stop(agent)
-        log.close()
-        sim.stop()
         proxy.close()
         srv.stop()
     assert run["stop_reason"] == "target_reached" and run["stop_rel"], run
