@@ -452,6 +452,32 @@ def avar_mvar_overlapping(x, m):
     return avar, mvar
 
 
+@njit(cache=True, nogil=True, aot=("float64[::1], float64[:, ::1], int64, int64, int64",))
+def rn_mvar_sum(P, R, N, m, b):
+    """``(sum, count)`` of the modified variance's squared terms at factor m, starting every b
+    samples, from the block prefix sums ``P`` and the partial block sums ``R`` at the three offsets
+    (:func:`rn_ratio`; the chunked engine's ``stream._rn`` fills them from a spool)."""
+    r = m % b
+    mb = m // b
+    nb = P.shape[0] - 1
+    k1 = mb
+    k2 = 2 * mb + (2 * r) // b
+    k3 = 3 * mb + (3 * r) // b
+    sm = 0.0
+    nm = 0
+    q = 0
+    while q * b + 3 * m <= N and q + k3 < nb + 1:
+        p0 = P[q]
+        p1 = P[q + k1] + R[0, q + k1]
+        p2 = P[q + k2] + R[1, q + k2]
+        p3 = P[q + k3] + R[2, q + k3]
+        d = (p3 - 3.0 * p2 + 3.0 * p1 - p0) / m
+        sm += d * d
+        nm += 1
+        q += 1
+    return sm, nm
+
+
 @njit(cache=True, nogil=True, aot=("float64[::1], int64",))
 def rn_ratio(x, m):
     """R(n) = MVAR/AVAR at factor m (overlapping estimators, tau0 = 1), for noise ID.
@@ -471,7 +497,6 @@ def rn_ratio(x, m):
         avar, mvar = avar_mvar_overlapping(x, m)
         return mvar / avar if avar > 0.0 else np.nan
     r = m % b
-    mb = m // b
     nb = N // b
     offs = (r, (2 * r) % b, (3 * r) % b)
     x0 = x[0]
@@ -489,21 +514,7 @@ def rn_ratio(x, m):
             for i in range(base, base + b):
                 s += x[i] - x0
             P[k + 1] = P[k] + s
-    k1 = mb
-    k2 = 2 * mb + (2 * r) // b
-    k3 = 3 * mb + (3 * r) // b
-    sm = 0.0
-    nm = 0
-    q = 0
-    while q * b + 3 * m <= N and q + k3 < nb + 1:
-        p0 = P[q]
-        p1 = P[q + k1] + R[0, q + k1]
-        p2 = P[q + k2] + R[1, q + k2]
-        p3 = P[q + k3] + R[2, q + k3]
-        d = (p3 - 3.0 * p2 + 3.0 * p1 - p0) / m
-        sm += d * d
-        nm += 1
-        q += 1
+    sm, nm = rn_mvar_sum(P, R, N, m, b)
     sa = 0.0
     na = 0
     j = 0

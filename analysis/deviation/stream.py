@@ -342,7 +342,6 @@ def _rn(col: Column, m: int, window: int) -> float:
     if b < 2:  # m < 128: the series is short (N < 30 m), read it whole
         return float(noise_id.rn_ratio(np.ascontiguousarray(col.read(0, N)), m))
     r = m % b
-    mb = m // b
     nb = N // b
     offs = (r, (2 * r) % b, (3 * r) % b)
     x0 = col.point(0)
@@ -356,21 +355,7 @@ def _rn(col: Column, m: int, window: int) -> float:
         _nb_stream.rn_blocks(w, a, b, N, nb, offs_a, x0, P, R)
     for k in range(1, nb + 1):
         P[k] += P[k - 1]
-    k1 = mb
-    k2 = 2 * mb + (2 * r) // b
-    k3 = 3 * mb + (3 * r) // b
-    sm = 0.0
-    nm = 0
-    q = 0
-    while q * b + 3 * m <= N and q + k3 < nb + 1:
-        p0 = P[q]
-        p1 = P[q + k1] + R[0, q + k1]
-        p2 = P[q + k2] + R[1, q + k2]
-        p3 = P[q + k3] + R[2, q + k3]
-        d = (p3 - 3.0 * p2 + 3.0 * p1 - p0) / m
-        sm += d * d
-        nm += 1
-        q += 1
+    sm, nm = noise_id.rn_mvar_sum(P, R, N, m, b)  # the batch kernel's own loop over the same sums
     sa = 0.0
     na = 0
     j = 0
