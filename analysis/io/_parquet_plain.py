@@ -361,27 +361,35 @@ def footer_problem(path) -> str | None:
     physical type is not its schema column's, a level histogram of the wrong length, a row group
     with another number of column chunks than the schema has columns. None when none is found
     (then pyarrow's own checks apply); the footer is parsed here with the compact protocol."""
+    return parse_footer(path)[0]
+
+
+def parse_footer(path) -> tuple[str | None, dict | None, list | None]:
+    """``(problem, FileMetaData, leaves)`` of a Parquet file: the problem as :func:`footer_problem`
+    words it (or None), the footer as ``{field id: value}`` and the schema's leaves as
+    ``(physical type, max definition level, max repetition level)``; both None where the footer
+    could not be parsed or its schema is not a list of structures (pyarrow then says why)."""
     try:
         size = os.path.getsize(path)
         with open(path, "rb") as f:
             if size < 12:
-                return None
+                return None, None, None
             f.seek(size - 8)
             tail = f.read(8)
             if tail[4:] != b"PAR1":
-                return None
+                return None, None, None
             n = struct.unpack("<I", tail[:4])[0]
             if n + 12 > size:
-                return None  # pyarrow says so itself
+                return None, None, None  # pyarrow says so itself
             f.seek(size - 8 - n)
             meta = _Full(f.read(n)).full_struct()
     except _Bad as e:
-        return f"unreadable footer ({e})"
+        return f"unreadable footer ({e})", None, None
     except (OSError, RecursionError) as e:
-        return f"unreadable footer ({type(e).__name__})"
+        return f"unreadable footer ({type(e).__name__})", None, None
     schema = meta.get(2)
     if not isinstance(schema, list) or not schema or not all(isinstance(s, dict) for s in schema):
-        return None
+        return None, None, None
     leaves = []  # (physical type, max definition level, max repetition level) per leaf, in order
 
     def walk(k: int, dl: int, rl: int) -> int:
@@ -409,31 +417,31 @@ def footer_problem(path) -> str | None:
         for _ in range(int(root.get(5, 0) or 0)):
             k = walk(k, 0, 0)
     except _Bad as e:
-        return str(e)
+        return str(e), None, None
     except (RecursionError, TypeError, ValueError):
-        return "schema tree does not match its children counts"
+        return "schema tree does not match its children counts", None, None
     try:
         for g, rg in enumerate(meta.get(4) or []):
             if not isinstance(rg, dict):
-                return f"row group {g} is not a structure"
+                return f"row group {g} is not a structure", None, None
             cols = rg.get(1) or []
             if len(cols) != len(leaves):
-                return f"row group {g} has {len(cols)} column chunks, the schema {len(leaves)} columns"
+                return f"row group {g} has {len(cols)} column chunks, the schema {len(leaves)} columns", None, None
             for j, cc in enumerate(cols):
                 md = cc.get(3) if isinstance(cc, dict) else None
                 if not isinstance(md, dict):
                     continue
                 ptype, max_def, max_rep = leaves[j]
                 if md.get(1) != ptype:
-                    return f"row group {g}, column {j}: chunk type {md.get(1)} but schema type {ptype}"
+                    return f"row group {g}, column {j}: chunk type {md.get(1)} but schema type {ptype}", None, None
                 if md.get(4) not in range(8):  # CompressionCodec: UNCOMPRESSED .. LZ4_RAW
-                    return f"row group {g}, column {j}: unknown compression codec {md.get(4)}"
+                    return f"row group {g}, column {j}: unknown compression codec {md.get(4)}", None, None
                 ss = md.get(16)
                 if isinstance(ss, dict):
                     for fid, top, what in ((2, max_rep, "repetition"), (3, max_def, "definition")):
                         h = ss.get(fid)
                         if isinstance(h, list) and h and len(h) != top + 1:
-                            return f"row group {g}, column {j}: {what} level histogram of {len(h)} values, not {top + 1}"
+                            return f"row group {g}, column {j}: {what} level histogram of {len(h)} values, not {top + 1}", None, None
     except (TypeError, ValueError, AttributeError, KeyError, IndexError):  # fields of the wrong Thrift type
-        return "row group or column chunk fields of the wrong type"
-    return None
+        return "row group or column chunk fields of the wrong type", None, None
+    return None, meta, leaves

@@ -260,11 +260,18 @@ def size_of(path, format: str) -> tuple[int, int]:
     import os
 
     if format == "parquet":
-        import pyarrow.parquet as pq
+        from imunoise.analysis.io import _parquet_meta, _parquet_plain
 
-        md = pq.read_metadata(str(path))
-        names = set(md.schema.to_arrow_schema().names)
-        return int(md.num_rows), max(1, len(names - {"t", "time", "timestamp", "temp"}))
+        _bad, meta, leaves = _parquet_plain.parse_footer(path)  # a flat file's footer without pyarrow
+        ft = None if meta is None else _parquet_meta.footer(path, meta, leaves)
+        if ft is not None:
+            rows, names = sum(ft.row_group(g).num_rows for g in range(ft.num_row_groups)), ft.schema_arrow.names
+        else:
+            import pyarrow.parquet as pq
+
+            md = pq.read_metadata(str(path))
+            rows, names = md.num_rows, md.schema.to_arrow_schema().names
+        return int(rows), max(1, len(set(names) - {"t", "time", "timestamp", "temp"}))
     if format == "rundir":
         from imunoise.analysis.io import rundir
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from imunoise.analysis.errors import InputError
 from imunoise.analysis import _memory
-from imunoise.analysis.io import _common, _parquet_plain
+from imunoise.analysis.io import _common, _parquet_meta, _parquet_plain
 from imunoise.analysis.types import CHANNELS, Recording
 
 NAME = "parquet"
@@ -50,20 +50,17 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
          _row_groups=None, **_) -> Recording:
     """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` / ``time_unit`` (``deg/s``, ``g``,
     ``ms``, ...) when its samples or times are not SI (converted in place, keeping the layout)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     p = _common.check_file(path)
     if not sniff(p):
         what = _common.magic_kind(_common.head(p))
         raise InputError(path, f"not a Parquet file ({what[0] if what else 'no PAR1 signature'})")
-    bad = _parquet_plain.footer_problem(p)  # before pyarrow's accessors, which abort on these
+    bad, meta, leaves = _parquet_plain.parse_footer(p)  # before pyarrow's accessors, which abort on these
     if bad:
         raise InputError(path, f"damaged Parquet footer: {bad}")
-    try:
-        pf = pq.ParquetFile(p, memory_map=True)
-    except (pa.ArrowException, OSError) as e:
-        raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
+    # a flat file's footer as parsed here; pyarrow is imported only for a chunk that needs decoding
+    pf = None if meta is None else _parquet_meta.footer(p, meta, leaves)
+    if pf is None:
+        pf = _arrow_file(path, p)
     names = pf.schema_arrow.names
     low = {}
     for nm in names:
@@ -83,6 +80,8 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
     _check_sizes(path, p, pf, groups, want, n)
 
     def as_float(chunk, name):
+        import pyarrow as pa
+
         if pa.types.is_timestamp(chunk.type) or pa.types.is_integer(chunk.type):
             raise InputError(path, f"expected numbers in SI units, found {chunk.type}", column=name)
         if chunk.null_count:
@@ -113,6 +112,8 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
 
     def convert(name, chunk):
         """One Arrow chunk of column ``name`` as the NumPy values its destination takes."""
+        import pyarrow as pa
+
         if name == tns:
             col = chunk
             if pa.types.is_timestamp(col.type):
@@ -163,6 +164,17 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
             pass
     rec = _common.recording(path, NAME, t, data, channels, temp, ignored_columns=ignored or None, **meta)
     return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
+
+
+def _arrow_file(path, p):
+    """``p`` opened by pyarrow (``ParquetFile``), or an InputError saying why it cannot be."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    try:
+        return pq.ParquetFile(p, memory_map=True)
+    except (pa.ArrowException, OSError) as e:
+        raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
 
 
 def _check_sizes(path, p, pf, groups, want, n) -> None:
@@ -275,12 +287,14 @@ class _Direct:
 
 def _row_group(path, pf, g, pos, want, dests, convert, direct, threads) -> int:
     """Read row group ``g`` into ``dests`` (column name -> array) from row ``pos``; the next row."""
-    import pyarrow as pa
-
     rg = pf.metadata.row_group(g)
     k = rg.num_rows
     rest = [nm for nm in want if direct is None or not direct.read(rg, nm, dests[nm][pos:pos + k])]
     if rest:
+        import pyarrow as pa
+
+        if isinstance(pf, _parquet_meta.Footer) and pf._arrow is None:
+            pf._arrow = _arrow_file(path, pf.path)  # a chunk to decode: now pyarrow opens the file
         try:
             tab = pf.read_row_group(g, columns=rest, use_threads=threads)
         except (pa.ArrowException, OSError) as e:
