@@ -9,15 +9,18 @@ bmi088 preset: white noise, flicker, random walk, biases, gravity), written as i
 as Parquet. Timed, each in a fresh process, wall clock, imports included:
 
 * ``baseline``: ``pandas.read_csv(csv)`` then ``allantools.oadev(column, rate, "freq", taus)``
-  for each of the 6 channels, on the taus ``imunoise analyze`` uses (octave);
+  for each of the 6 channels, on the taus ``imunoise analyze`` uses (octave); the ratios are
+  against it. ``baseline, read_parquet`` (printed beside it): the same with
+  ``pandas.read_parquet`` of the pandas-written file, what a user with Parquet writes;
 * ``ours parquet`` / ``ours csv``: ``imunoise analyze FILE --json OUT -q`` (reading, checks,
   Allan deviation of all channels in one 2-D call, fits with intervals, slope reading, JSON);
   the Parquet file as ``imunoise.analysis.io.write`` writes it (float columns plain, uncompressed), and
-  for comparison the same samples as pyarrow writes by default (Snappy, dictionaries).
+  the same samples as pandas writes them by default (``DataFrame.to_parquet``: Snappy,
+  dictionaries, pandas' own metadata).
 
 Each is run ``--runs`` times (default 3), alternating, and the medians compared.
-Goals: baseline / ours-parquet >= 10 and baseline / ours-csv >= 1. The exit status is 1 when a
-goal is missed. A stage breakdown of ours (from the progress callback, in this process) follows.
+Goals: baseline / ours-parquet >= 10 and baseline / ours-csv >= 1 (issue #3); baseline / ours >=
+20 on both Parquet files (issue #23). The exit status is 1 when a goal is missed. A stage breakdown of ours (from the progress callback, in this process) follows.
 """
 
 from __future__ import annotations
@@ -36,8 +39,8 @@ BASELINE = r"""
 import sys, time, json
 t0 = time.perf_counter()
 import numpy as np, pandas, allantools
-csv, rate, taus = sys.argv[1], float(sys.argv[2]), json.loads(sys.argv[3])
-df = pandas.read_csv(csv)
+src, rate, taus = sys.argv[1], float(sys.argv[2]), json.loads(sys.argv[3])
+df = pandas.read_parquet(src) if src.endswith(".parquet") else pandas.read_csv(src)
 t1 = time.perf_counter()
 out = {}
 for ch in ("gx", "gy", "gz", "ax", "ay", "az"):
@@ -75,7 +78,7 @@ def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tup
     from imunoise.analysis.simulate import static_recording
 
     stem = f"static-{hours:g}h-{rate:g}hz-{seed}"
-    pq, csv, snappy = directory / f"{stem}.parquet", directory / f"{stem}.csv", directory / f"{stem}-snappy.parquet"
+    pq, csv, snappy = directory / f"{stem}.parquet", directory / f"{stem}.csv", directory / f"{stem}-pandas.parquet"
     if pq.exists() and csv.exists() and snappy.exists():
         return pq, csv, snappy
     t = time.perf_counter()
@@ -87,8 +90,13 @@ def make_files(directory: Path, hours: float, rate: float, seed: int = 7) -> tup
     t = time.perf_counter()
     io.write(rec, csv)
     print(f"wrote {csv.name} ({csv.stat().st_size / 1e6:.0f} MB) in {time.perf_counter() - t:.1f} s", flush=True)
-    io.write(rec, snappy, compression="snappy")  # as pyarrow writes by default: Snappy, dictionaries
-    print(f"wrote {snappy.name} ({snappy.stat().st_size / 1e6:.0f} MB)", flush=True)
+    import pandas
+
+    cols = {"t": rec.t, **{c: rec.data[:, j] for j, c in enumerate(rec.channels)}}
+    if rec.temp is not None:
+        cols["temp"] = rec.temp
+    pandas.DataFrame(cols).to_parquet(snappy)  # as pandas writes by default: Snappy, dictionaries
+    print(f"wrote {snappy.name} ({snappy.stat().st_size / 1e6:.0f} MB, pandas' defaults)", flush=True)
     return pq, csv, snappy
 
 
@@ -125,7 +133,7 @@ def main(argv=None) -> int:
         out = directory / "out.json"
         exe = _imunoise()
         ours = {"parquet": pq, "csv": csv, "snappy": snappy}
-        runs = {name: [] for name in (*ours, "baseline")}
+        runs = {name: [] for name in (*ours, "baseline", "read_parquet")}
         taus, base = None, None
         for k in range(args.runs):  # alternating, so a slow spell of the machine hits all of them
             for name, path in ours.items():
@@ -136,10 +144,12 @@ def main(argv=None) -> int:
             runs["baseline"].append(dt)
             if base is None or dt == min(runs["baseline"]):
                 base = json.loads(r.stdout.strip().splitlines()[-1])
+            dt, r = _timed_ok([sys.executable, "-c", BASELINE, str(snappy), str(args.rate), json.dumps(taus)])
+            runs["read_parquet"].append(dt)
             print(f"run {k + 1}/{args.runs}: Parquet {runs['parquet'][-1]:.2f} s, CSV {runs['csv'][-1]:.2f} s, "
                   f"baseline {dt:.2f} s", flush=True)
-        all_runs = {k: runs[k] for k in ("parquet", "snappy", "csv", "baseline")}
-        t_pq, t_sn, t_csv, t_base = (statistics.median(v) for v in all_runs.values())
+        all_runs = {k: runs[k] for k in ("parquet", "snappy", "csv", "baseline", "read_parquet")}
+        t_pq, t_sn, t_csv, t_base, t_rp = (statistics.median(v) for v in all_runs.values())
         # same numbers: allantools' second tau against ours
         doc = json.loads(out.read_text())
         ours_dev = doc["channels"]["gx"]["adev"][1]
@@ -154,19 +164,25 @@ def main(argv=None) -> int:
         print(f"{'baseline: pandas.read_csv':34s} {base['read']:8.2f}   (fastest baseline run)")
         print(f"{'baseline: allantools.oadev x 6':34s} {base['oadev']:8.2f}")
         print(f"{'baseline total (fresh process)':34s} {t_base:8.2f} {1.0:12.2f}")
+        print(f"{'baseline, read_parquet (pandas file)':34s} {t_rp:8.2f} {t_base / t_rp:11.1f}x")
         print(f"{'imunoise analyze  Parquet':34s} {t_pq:8.2f} {t_base / t_pq:11.1f}x")
-        print(f"{'imunoise analyze  Parquet, Snappy':34s} {t_sn:8.2f} {t_base / t_sn:11.1f}x")
+        print(f"{'imunoise analyze  Parquet, pandas':34s} {t_sn:8.2f} {t_base / t_sn:11.1f}x")
         print(f"{'imunoise analyze  CSV':34s} {t_csv:8.2f} {t_base / t_csv:11.1f}x")
         pair = [b / q for b, q in zip(runs["baseline"], runs["parquet"])]  # each run's own pair: drift cancels
         print(f"per-run ratios, baseline / Parquet of the same run: {' '.join(f'{r:.1f}' for r in pair)} "
               f"(median {statistics.median(pair):.1f}x)")
+        pair = [b / q for b, q in zip(runs["read_parquet"], runs["snappy"])]
+        print(f"against read_parquet, both on the pandas file: {t_rp / t_sn:.1f}x "
+              f"(per run {' '.join(f'{r:.1f}' for r in pair)})")
         print(f"oadev at tau = {taus[1]:g} s, gx: allantools / ours - 1 = {agree:.1e}")
         print("\nstages of ours from Parquet (this process, warm):")
         for m, dt in stages(pq):
             print(f"  {dt:7.2f} s  {m}")
         ok = t_base / t_pq >= 10.0 and t_base / t_csv >= 1.0 and agree < 1e-9
-        print(f"\ngoals (Parquet >= 10x, CSV >= 1x, same numbers): {'met' if ok else 'NOT met'}")
-        return 0 if ok else 1
+        print(f"\ngoals of issue #3 (Parquet >= 10x, CSV >= 1x, same numbers): {'met' if ok else 'NOT met'}")
+        ok23 = min(t_base / t_pq, t_base / t_sn) >= 20.0
+        print(f"goal of issue #23 (both Parquet files >= 20x): {'met' if ok23 else 'NOT met'}")
+        return 0 if ok and ok23 else 1
     except _Failed as e:
         print(e, file=sys.stderr)
         return 1
