@@ -313,3 +313,67 @@ def npy_header(f):
     from numpy.lib import _format_impl
 
     return _format_impl._read_array_header(f, version)
+
+
+class _RoutedStdout:
+    """``sys.stdout`` while a reader captures what its parser prints: each capturing thread's
+    writes go to its own buffer, every other thread's to the stream that was there before."""
+
+    def __init__(self, real):
+        self.real, self.local = real, __import__("threading").local()
+
+    def _target(self):
+        return getattr(self.local, "buf", None) or self.real
+
+    def write(self, s):
+        return self._target().write(s)
+
+    def flush(self):
+        t = self._target()
+        if hasattr(t, "flush"):
+            t.flush()
+
+    def __getattr__(self, name):  # encoding, isatty, fileno, ... of the real stream
+        return getattr(self.real, name)
+
+
+_route_lock = __import__("threading").Lock()
+_route = {"stdout": None, "users": 0}
+
+
+def captured_stdout():
+    """A context manager that gives a ``StringIO`` holding what the calling thread prints inside it
+    (pymavlink and pyulog print their warnings about damaged files instead of raising them).
+
+    Why not ``contextlib.redirect_stdout``: it replaces ``sys.stdout`` for the whole process, so
+    in the service, where several uploads or jobs read at once, other threads' output lands in a
+    reader's buffer, and two overlapping redirections restore each other's buffers, leaving
+    ``sys.stdout`` pointing at a ``StringIO`` for good. Here one router is installed while any
+    thread captures (counted under a lock) and the real stream is put back when the last leaves."""
+    import contextlib
+    import io as _io
+    import sys
+
+    @contextlib.contextmanager
+    def cm():
+        buf = _io.StringIO()
+        with _route_lock:
+            if _route["users"] == 0:
+                _route["stdout"] = _RoutedStdout(sys.stdout)
+                sys.stdout = _route["stdout"]
+            _route["users"] += 1
+            router = _route["stdout"]
+        outer = getattr(router.local, "buf", None)  # a capture inside a capture of this thread
+        router.local.buf = buf
+        try:
+            yield buf
+        finally:
+            router.local.buf = outer
+            with _route_lock:
+                _route["users"] -= 1
+                if _route["users"] == 0:
+                    if sys.stdout is router:  # unless someone replaced it meanwhile
+                        sys.stdout = router.real
+                    _route["stdout"] = None
+
+    return cm()

@@ -38,14 +38,13 @@ first sample (``meta["t0_us"]``).
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 import re
 from pathlib import Path
 
 import numpy as np
 
 from imunoise.analysis.errors import InputError
+from imunoise.analysis.io import _common
 from imunoise.analysis.io._common import head
 from imunoise.analysis.si import ACCEL_UNITS, GYRO_UNITS  # SCALED_IMU's mG and mrad/s
 from imunoise.analysis.types import CHANNELS, Recording
@@ -144,9 +143,8 @@ def read_dataflash(path, *, instance: int | None = None, message: str | None = N
         def init_clock(self):
             self.clock = DFReader.DFReaderClock_usec()
 
-    printed = _io.StringIO()
     try:
-        with contextlib.redirect_stdout(printed):  # pymavlink prints a line per bad header it skips
+        with _common.captured_stdout() as printed:  # pymavlink prints a line per bad header it skips
             dfr = _Index(str(p), zero_time_base=True)
     except Exception as e:
         raise InputError(p, f"cannot parse the DataFlash log: {' '.join(str(e).split()) or type(e).__name__}") from None

@@ -38,13 +38,12 @@ sample's PX4 boot time in us). Axes are PX4's FRD body frame.
 
 from __future__ import annotations
 
-import contextlib
-import io as _io
 from pathlib import Path
 
 import numpy as np
 
 from imunoise.analysis.errors import InputError
+from imunoise.analysis.io import _common
 from imunoise.analysis.types import Recording
 
 MAGIC = b"ULog\x01\x12\x35"
@@ -162,9 +161,8 @@ def read(path, *, topic: str | None = None, instance: int | None = None, progres
     if progress:
         progress(0.0, "parsing ULog")
     wanted = _Seen(ALL_TOPICS)
-    printed = _io.StringIO()
     try:
-        with contextlib.redirect_stdout(printed):  # pyulog prints its warnings about a corrupt file
+        with _common.captured_stdout() as printed:  # pyulog prints its warnings about a corrupt file
             ulog = ULog(str(p), wanted)
     except Exception as e:  # pyulog raises ULogException, struct.error, IndexError on bad files
         raise InputError(p, f"cannot parse the ULog: {' '.join(str(e).split()) or type(e).__name__}") from None
