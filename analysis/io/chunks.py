@@ -13,6 +13,12 @@ with, twice or more (sequential reads, never random ones).
   samples need a unit conversion is converted whole by the reader: give SI files).
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, 128 MiB of text each),
   the time checked across pieces with the file's line numbers.
+- generic CSV: the same pieces, after the reader's :func:`~imunoise.analysis.io.genericcsv.layout`
+  (columns, units, options) and a first read of at least 100 001 rows, from which the time's
+  unit (where neither option nor name gives it) and origin are taken as the whole-file reader
+  takes them. One case reads otherwise: a time column of integers in its first rows and a decimal
+  number further on, which the whole-file reader parses again as floats, is refused here (the
+  message says where and what to do).
 
 - run directories (what ``imunoise acquire`` writes): the data files in order, a batch of 2^18
   rows at a time, after a look at every file's footer (rows, columns, the times' ranges) and one
@@ -38,7 +44,7 @@ from imunoise.analysis.errors import InputError
 from imunoise.analysis.types import Recording
 
 #: formats :func:`open_chunks` reads in blocks
-CHUNKED = ("parquet", "npy", "csv", "rundir")
+CHUNKED = ("parquet", "npy", "csv", "generic-csv", "rundir")
 
 
 @dataclass
@@ -75,6 +81,8 @@ def open_chunks(path, format: str | None = None, *, rows: int = 1 << 20, **read_
         return _npy(path, int(rows), read_options)
     if fmt == "csv":
         return _csv(path, read_options)
+    if fmt == "generic-csv":
+        return _generic_csv(path, read_options)
     if fmt == "rundir":
         return _rundir(path, read_options)
     raise InputError(path, f"reading {fmt} in blocks is not supported yet (the bounded-memory path reads "
@@ -142,6 +150,72 @@ def _csv(path, opts) -> Chunked:
             yield _common.in_units(path, rec, opts.get("gyro_unit"), opts.get("accel_unit"), opts.get("time_unit"))
 
     return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks)
+
+
+def _generic_csv(path, opts) -> Chunked:
+    """A generic CSV file in the reader's pieces (module docstring)."""
+    from imunoise.analysis import io
+    from imunoise.analysis.io import genericcsv
+    from imunoise.analysis.io._fastcsv import iter_numeric
+
+    opts = io.check_options(path, "generic-csv", {k: v for k, v in opts.items() if k != "progress"})
+    lay = genericcsv.layout(path, **opts)
+
+    def is_int_fault(e: InputError) -> bool:
+        return lay.time_int and "not an integer" in e.problem and e.column == lay.time_col
+
+    def pieces():
+        return iter_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim)
+
+    def head():  # the first rows the unit is inferred from, or None for an empty file
+        got, rows = [], 0
+        for arrays in pieces():
+            k = arrays["data"].shape[0]
+            if k:
+                got.append(arrays["t"] if lay.time_col else np.empty(0))
+                rows += k
+            if rows > genericcsv.UNIT_STEPS:
+                break
+        return (np.concatenate(got) if len(got) > 1 else got[0]) if rows else None
+
+    try:
+        traw = head()
+    except InputError as e:
+        if not is_int_fault(e):
+            raise
+        lay.float_time()  # in the first rows: as the whole-file reader does, floats from the start
+        traw = head()
+    if traw is None:
+        raise InputError(path, "header only: no samples")
+    base = genericcsv.time_base(path, lay, traw if lay.time_col else None)
+    del traw
+
+    def blocks():
+        pos, last = 0, None
+        it = pieces()
+        while True:
+            try:
+                arrays = next(it)
+            except StopIteration:
+                return
+            except InputError as e:
+                if is_int_fault(e):
+                    value = e.problem.partition(": ")[2]
+                    raise InputError(path, f"the time column {lay.time_col!r} holds integers in its first rows and "
+                                           f"{value} here, which the bounded-memory path cannot read again as "
+                                           "decimals: analyse the file in memory (a larger --memory-limit) or write "
+                                           "the whole column one way", line=e.line) from None
+                raise
+            k = arrays["data"].shape[0]
+            if k == 0:
+                continue
+            rec = genericcsv.block(path, lay, base, arrays, pos, last_t=last)
+            if lay.time_col:
+                last = arrays["t"][-1]
+            pos += k
+            yield rec
+
+    return Chunked(str(path), "generic-csv", tuple(lay.channels), -1, blocks)
 
 
 def _rundir(path, opts) -> Chunked:
@@ -288,6 +362,11 @@ def size_of(path, format: str) -> tuple[int, int]:
     if not lines:
         return 0, 1
     per = sum(len(ln) + 1 for ln in lines) / len(lines)
+    if format == "generic-csv":  # any delimiter; the columns past the time, at most six channels
+        from imunoise.analysis.io.genericcsv import _guess_delimiter
+
+        text = lines[-1].decode("latin-1")
+        return int(size / per), max(1, min(6, len(text.split(_guess_delimiter(text))) - 1))
     return int(size / per), max(1, lines[-1].count(b",") - 1)
 
 

@@ -35,6 +35,8 @@ integers); the first raw value is kept in ``meta["t0_raw"]``.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -231,10 +233,58 @@ def sniff(path) -> bool:
     return "t" in mapped and bool(mapped & set(CHANNELS))
 
 
+@dataclass
+class Layout:
+    """What the header and the options say about a file, before its rows are parsed: the file's
+    columns, which go where (``groups`` for :mod:`imunoise.analysis.io._fastcsv`), the units known
+    so far and what was inferred. :func:`read` and the bounded-memory reader
+    (:mod:`imunoise.analysis.io.chunks`) both start here."""
+
+    p: Path
+    names: list
+    groups: list
+    skip: int
+    delim: str
+    channels: list
+    chosen: dict
+    units: dict
+    inferred: dict
+    time_col: str | None
+    time_int: bool
+    rate_hz: float | None
+    g0: float
+
+    def float_time(self) -> None:
+        """The time column parsed as floats after all (a later row is not an integer)."""
+        self.groups[0] = Group("t", [self.time_col], flat=True)
+        self.time_int = False
+
+
 def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | None = None,
          accel_unit: str | None = None, g0: float = G0, delimiter: str | None = None, header: bool = True,
          skip_rows: int = 0, rate_hz: float | None = None, progress=None, **_) -> Recording:
     """Read a generic CSV file (see the module docstring for the options)."""
+    lay = layout(path, columns=columns, time_unit=time_unit, gyro_unit=gyro_unit, accel_unit=accel_unit, g0=g0,
+                 delimiter=delimiter, header=header, skip_rows=skip_rows, rate_hz=rate_hz)
+    try:
+        arrays = read_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
+                              progress=progress)
+    except InputError as e:
+        if lay.time_int and "not an integer" in e.problem and e.column == lay.time_col:
+            lay.float_time()
+            arrays = read_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim)
+        else:
+            raise
+    if arrays["data"].shape[0] == 0:
+        raise InputError(path, "header only: no samples")
+    base = time_base(path, lay, arrays.get("t"))
+    return block(path, lay, base, arrays, 0)
+
+
+def layout(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | None = None,
+           accel_unit: str | None = None, g0: float = G0, delimiter: str | None = None, header: bool = True,
+           skip_rows: int = 0, rate_hz: float | None = None, **_) -> Layout:
+    """The file's :class:`Layout` from its first 64 KiB and the options (those of :func:`read`)."""
     _check_numbers(path, g0=g0, rate_hz=rate_hz, skip_rows=skip_rows)
     p = _common.check_file(path)
     data = _common.check_text(p, "a CSV text file")
@@ -358,49 +408,71 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
     if "temp" in chosen:
         groups.append(Group("temp", [chosen["temp"]], flat=True))
     skip = hdr_idx + 1 if header else hdr_idx
-    try:
-        arrays = read_numeric(p, names, groups, skip_lines=skip, delimiter=delim, progress=progress)
-    except InputError as e:
-        if time_int and "not an integer" in e.problem and e.column == time_col:
-            groups[0] = Group("t", [time_col], flat=True)
-            arrays = read_numeric(p, names, groups, skip_lines=skip, delimiter=delim)
-        else:
-            raise
+    return Layout(p, names, groups, skip, delim, channels, chosen, units, inferred, time_col, time_int, rate_hz, g0)
+
+
+#: the time steps the time unit is inferred from (the first ones of the file)
+UNIT_STEPS = 100_000
+
+
+def time_base(path, lay: Layout, traw_head) -> dict:
+    """The time's unit and origin from the first rows of the time column (``traw_head``, at least
+    :data:`UNIT_STEPS` + 1 of them where the file has as many; None without a time column):
+    ``{"unit", "t0" (the raw first value, or None where times are kept as they are), "inferred"}``."""
+    inferred = {}
+    unit = lay.units.get("time", "s")
+    t0 = None
+    if lay.time_col:
+        if "time" not in lay.units:
+            steps = np.diff(traw_head[: UNIT_STEPS + 1].astype(np.float64))
+            med = float(np.median(steps)) if steps.size else 0.0
+            unit = guess_time_unit(med)  # the unit that makes the rate an IMU's: 1000 is us at 1 kHz
+            inferred["time_unit"] = f"{unit} (from the median step {med:g})"
+        if traw_head.dtype.kind == "i" or unit in ("us", "ns") or abs(float(traw_head[0])) > 1e6:
+            t0 = traw_head[0]
+    else:
+        inferred["t"] = f"k / {float(lay.rate_hz):g} Hz (no time column)"
+    return {"unit": unit, "t0": t0, "inferred": inferred}
+
+
+def block(path, lay: Layout, base: dict, arrays: dict, pos: int, *, last_t=None) -> Recording:
+    """The Recording of parsed rows (``arrays`` as :mod:`imunoise.analysis.io._fastcsv` gives them,
+    from row ``pos`` of the file's samples): times checked (after ``last_t``, the previous rows'
+    last raw time) and converted, samples scaled to SI. The whole file's rows give :func:`read`."""
     d = arrays["data"]
     n = d.shape[0]
-    if n == 0:
-        raise InputError(path, "header only: no samples")
-    first_line = skip + 1
-    meta = {"columns": {c: chosen[c] for c in ["t", *channels, "temp"] if c in chosen}}
-    if time_col:
+    first_line = lay.skip + 1 + pos
+    meta = {"columns": {c: lay.chosen[c] for c in ["t", *lay.channels, "temp"] if c in lay.chosen}}
+    units, inferred = dict(lay.units), {**lay.inferred, **base["inferred"]}
+    if lay.time_col:
         traw = arrays["t"]
-        _common.check_time(path, traw, first_line=first_line, column=time_col)
-        if "time" not in units:
-            steps = np.diff(traw[: min(n, 100_001)].astype(np.float64))
-            med = float(np.median(steps)) if steps.size else 0.0
-            units["time"] = guess_time_unit(med)  # the unit that makes the rate an IMU's: 1000 is us at 1 kHz
-            inferred["time_unit"] = f"{units['time']} (from the median step {med:g})"
+        if last_t is None:
+            _common.check_time(path, traw, first_line=first_line, column=lay.time_col)
+        else:  # across pieces too: the previous piece's last time before this one's first
+            _common.check_time(path, np.r_[np.asarray(last_t, dtype=traw.dtype), traw], first_line=first_line - 1,
+                               column=lay.time_col)
+        units["time"] = base["unit"]
         scale = TIME_UNITS[units["time"]]
-        if traw.dtype.kind == "i" or units["time"] in ("us", "ns") or abs(float(traw[0])) > 1e6:
-            t0 = traw[0]
+        t0 = base["t0"]
+        if t0 is not None:
             t = (traw - t0).astype(np.float64) * scale
-            meta["t0_raw"] = int(t0) if traw.dtype.kind == "i" else float(t0)
+            meta["t0_raw"] = int(t0) if np.asarray(t0).dtype.kind == "i" else float(t0)
         else:
             t = traw.astype(np.float64, copy=False) * scale if scale != 1.0 else traw.astype(np.float64, copy=False)
     else:
-        t = np.arange(n, dtype=np.float64) / float(rate_hz)
-        inferred["t"] = f"k / {float(rate_hz):g} Hz (no time column)"
+        t = (pos + np.arange(n, dtype=np.float64)) / float(lay.rate_hz) if pos else \
+            np.arange(n, dtype=np.float64) / float(lay.rate_hz)
     gyro_u, accel_u = units.get("gyro", "rad/s"), units.get("accel", "m/s^2")
     gf = GYRO_UNITS[gyro_u]
-    af = _accel_factor(accel_u, g0)
-    for j, c in enumerate(channels):
+    af = _accel_factor(accel_u, lay.g0)
+    for j, c in enumerate(lay.channels):
         f = gf if c[0] == "g" else af
         if f != 1.0:
             d[:, j] *= f
     meta["units"] = {"time": units.get("time", "s"), "gyro": gyro_u, "accel": accel_u}
     if inferred:
         meta["inferred"] = inferred
-    return _common.recording(path, NAME, t, d, channels, arrays.get("temp"), **meta)
+    return _common.recording(path, NAME, t, d, lay.channels, arrays.get("temp"), **meta)
 
 
 def _check_numbers(path, *, g0, rate_hz, skip_rows) -> None:

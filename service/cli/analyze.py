@@ -44,8 +44,8 @@ def register(sub) -> None:
     p.add_argument("--trim-warmup", action="store_true", help="drop a detected warm-up transient at the start")
     p.add_argument("--memory-limit", metavar="SIZE", default=None,
                    help="memory the analysis may take, e.g. 1G, 512M (default: IMUNOISE_MEMORY_LIMIT, else half the "
-                        "memory available when it starts). A Parquet, .npy or imunoise CSV recording whose in-memory "
-                        "analysis would need more is read in blocks: the same results in bounded memory (about "
+                        "memory available when it starts). A Parquet, .npy or CSV recording or a run directory whose "
+                        "in-memory analysis would need more is read in blocks: the same results in bounded memory (about "
                         "600 MiB whatever its length)")
     p.add_argument("--channels", help="comma-separated channels to analyse, e.g. gx,gy,gz (default all)")
     p.add_argument("--quiet", "-q", action="store_true", help="no table, no progress bar")

@@ -184,13 +184,31 @@ def messy_recording():
     return Recording(t, data, SIX, tp, "", {})
 
 
-@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "csv"])
+@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "csv", "generic-csv",
+                                 "generic-csv-options"])
 def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, how):
     from imunoise.analysis import io
     from imunoise.analysis.pipeline import analyze_path
 
     rec = messy_recording
-    if how == "imunoise-parquet":
+    ropts, fmt = None, None
+    if how == "generic-csv":  # ns integers, the unit from the median step; deg/s and g from the names; ";"
+        from imunoise.analysis.io import genericcsv
+
+        path = tmp_path / "g.csv"
+        genericcsv.write(rec, path, columns={"t": "timestamp"}, time_unit="ns", gyro_unit="deg/s",
+                         accel_unit="g", delimiter=";")
+    elif how == "generic-csv-options":  # names the reader does not know, a column map and units as options
+        from imunoise.analysis.io import genericcsv
+
+        path = tmp_path / "o.csv"
+        names = {"t": "clock", "gx": "W1", "gy": "W2", "gz": "W3", "ax": "F1", "ay": "F2", "az": "F3",
+                 "temp": "board"}
+        genericcsv.write(rec, path, columns=names, time_unit="ms", gyro_unit="deg/s", accel_unit="mg")
+        ropts = {"columns": ",".join(f"{k}={v}" for k, v in names.items()), "time_unit": "ms",
+                 "gyro_unit": "deg/s", "accel_unit": "mg"}
+        fmt = "generic-csv"  # (its names are no reader's: detection takes it for imunoise CSV)
+    elif how == "imunoise-parquet":
         from imunoise.analysis.io import parquet
 
         path = tmp_path / "r.parquet"
@@ -204,15 +222,16 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
     else:
         path = tmp_path / f"r.{how}"
         io.write(rec, path, how)
-    if how == "csv":  # pieces of 1 MiB of text, so that there are several
+    text = how.startswith(("csv", "generic"))
+    if text:  # pieces of 1 MiB of text, so that there are several
         import imunoise.analysis.io._fastcsv as fc
 
         old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 20
     try:
-        mem = analyze_path(str(path), trim_warmup=True, memory_limit="64G")
-        blk = analyze_path(str(path), trim_warmup=True, memory_limit=1)
+        mem = analyze_path(str(path), fmt, trim_warmup=True, memory_limit="64G", read_options=ropts)
+        blk = analyze_path(str(path), fmt, trim_warmup=True, memory_limit=1, read_options=ropts)
     finally:
-        if how == "csv":
+        if text:
             fc.PIECE_BYTES = old
     assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked"
     assert "over the limit" in blk["engine"]["reason"]
@@ -270,6 +289,33 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
     mem = run(paths[6_000_000], "64G")
     mem_small = run(paths[1_000_000], "64G")
     assert mem["path"] == "in_memory" and mem["peak"] - mem_small["peak"] > 240e6, (mem_small, mem)
+
+
+def test_a_generic_csv_whose_integer_times_turn_decimal_is_refused_in_blocks_with_the_line(tmp_path):
+    """The whole-file reader parses such a time column again as floats; the blocks cannot go back,
+    and say so (where, and what to do) instead of mixing integer and decimal times."""
+    from imunoise.analysis.errors import InputError
+    from imunoise.analysis.io.chunks import open_chunks
+    import imunoise.analysis.io._fastcsv as fc
+
+    n = 300_000  # the decimal past the rows read first for the time's unit (100 001)
+    rng = np.random.default_rng(3)
+    rows = [f"{k * 5},{a:.6f},{b:.6f},{c:.6f}" for k, (a, b, c) in enumerate(rng.normal(size=(n, 3)) * 1e-3)]
+    rows[250_000] = "1250000.5," + rows[250_000].split(",", 1)[1]
+    path = tmp_path / "mixed.csv"
+    path.write_text("time_ms,gyro_x,gyro_y,gyro_z\n" + "\n".join(rows) + "\n")
+    from imunoise.analysis import io
+
+    whole = io.read(path)  # floats after all, silently right
+    assert whole.meta["format"] == "generic-csv" and whole.t[250_000] == pytest.approx(1250.0005)
+    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 18  # the decimal far past the first piece
+    try:
+        c = open_chunks(path)
+        with pytest.raises(InputError) as e:
+            list(c())
+    finally:
+        fc.PIECE_BYTES = old
+    assert e.value.line == 250_002 and "integers in its first rows" in str(e.value) and "--memory-limit" in str(e.value)
 
 
 def _run_dir(root, rec, files: int, *, overlap=False):
