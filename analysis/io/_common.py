@@ -152,10 +152,11 @@ def text_header(path, what: str) -> tuple[Path, str | None, int]:
     return p, (lines[0] if lines else None), header_line_no(data)
 
 
-def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: str = "t") -> None:
+def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: str = "t", first_sample: int = 0) -> None:
     """Reject non-finite or decreasing timestamps; equal timestamps pass (the analysis reports them).
 
-    ``first_line`` is the file line of sample 0 (for text files), so the error names the line.
+    ``first_line`` is the file line of sample 0 (for text files), so the error names the line;
+    ``first_sample`` the number of ``t[0]`` in the file (a block of a file checked piece by piece).
     """
     t = np.asarray(t)
     if t.size == 0:
@@ -167,12 +168,12 @@ def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: st
     want = np.float64 if t.dtype.kind == "f" else np.int64
     i, kind = first_time_fault(np.ascontiguousarray(t, dtype=want))
     if kind == 1:
-        raise InputError(path, "time is not a finite number", **_where(int(i), first_line, column))
+        raise InputError(path, "time is not a finite number", **_where(int(i) + first_sample, first_line, column))
     if kind == 2:
         raise InputError(
             path,
             f"time goes backwards ({t[i].item()!r} after {t[i - 1].item()!r}); timestamps must not decrease",
-            **_where(int(i), first_line, column),
+            **_where(int(i) + first_sample, first_line, column),
         )
 
 

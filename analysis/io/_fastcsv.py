@@ -3,7 +3,8 @@
 Why our own loop around ``pyarrow.csv`` instead of one ``pyarrow.csv.read_csv`` call: a whole-file
 read holds the Arrow table (all columns) *and* the NumPy result at once, two copies of a 12 h
 recording; and Arrow's errors name neither the line nor the text. Here the file is memory-mapped
-and cut at line boundaries into pieces of ``piece_bytes``; each piece is parsed by Arrow's
+(to find the cuts) and cut at line boundaries into pieces of ``piece_bytes``; each piece, read
+into one reused buffer, is parsed by Arrow's
 multi-threaded parser and copied straight into preallocated, column-major NumPy arrays, so the peak
 memory is the result plus one piece. A piece that fails is re-scanned line by line in Python to
 name the exact line, column and problem (only on the error path).
@@ -119,59 +120,89 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
                                      strings_can_be_null=False, quoted_strings_can_be_null=False)
     pool = pa.system_memory_pool()  # give Arrow's memory back as soon as each piece is copied
 
-    with open(path, "rb") as f:
+    with open(path, "rb", buffering=0) as f:
         size = f.seek(0, 2)
         if size == 0:
             return
         mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
-    amm = pa.memory_map(str(path), "r")
-    try:
-        start = 0
-        for _ in range(skip_lines):
-            j = mm.find(b"\n", start)
-            if j < 0:
+        try:
+            start = 0
+            for _ in range(skip_lines):
+                j = mm.find(b"\n", start)
+                if j < 0:
+                    return
+                start = j + 1
+            if start >= size or not mm[start:min(size, start + 65536)].strip() and not _has_data(mm, start, size):
                 return
-            start = j + 1
-        if start >= size or not mm[start:min(size, start + 65536)].strip() and not _has_data(mm, start, size):
-            return
-        first_end = _cut(mm, start, piece_bytes, size)
-        bpl = (first_end - start) / max(mm[start:first_end].count(b"\n"), 1)
-        a = start
-        while a < size:
-            b = _cut(mm, a, piece_bytes, size)
-            table, err = _parse(amm, a, b, read_opts, parse_opts, conv_opts, pool)
-            if err is not None:
-                raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) from None
+            first_end = _cut(mm, start, piece_bytes, size)
+            bpl = (first_end - start) / max(_newlines(mm, start, first_end), 1)
+            a, text = start, None
+            while a < size:
+                b = _cut(mm, a, piece_bytes, size)
+                # the piece's text copied into one reused buffer, not parsed from a map of the file:
+                # a mapped page counts in the process's resident memory once read, so a whole
+                # multi-gigabyte file would (issue #23: memory flat whatever the length)
+                if text is None or len(text) < b - a:
+                    text = np.empty(b - a, dtype=np.uint8)
+                _pread(f.fileno(), text[:b - a], a)
+                table, err = _parse(pa.py_buffer(text[:b - a]), read_opts, parse_opts, conv_opts, pool)
+                if err is not None:
+                    raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) from None
 
-            def fill(table, dest, pos0, a=a, b=b):
-                """Copy the piece's columns into ``dest[key][pos0:pos0 + rows]``."""
-                for g in groups:
-                    arr = dest[g.key]
-                    for j, c in enumerate(g.columns):
-                        pos = pos0
-                        for chunk in table.column(c).chunks:
-                            m = len(chunk)
-                            if g.dtype == "i8" and chunk.null_count:
-                                raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter,
-                                                ValueError("empty field in an integer column"))
-                            arr[pos:pos + m, j] = chunk.to_numpy(zero_copy_only=False)
-                            pos += m
+                def fill(table, dest, pos0, a=a, b=b):
+                    """Copy the piece's columns into ``dest[key][pos0:pos0 + rows]``."""
+                    for g in groups:
+                        arr = dest[g.key]
+                        for j, c in enumerate(g.columns):
+                            pos = pos0
+                            for chunk in table.column(c).chunks:
+                                m = len(chunk)
+                                if g.dtype == "i8" and chunk.null_count:
+                                    raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter,
+                                                    ValueError("empty field in an integer column"))
+                                arr[pos:pos + m, j] = chunk.to_numpy(zero_copy_only=False)
+                                pos += m
 
-            yield a, b, start, size, bpl, table, fill
-            del table  # before the next piece is parsed: one piece's table alive at a time
-            a = b
-    finally:
-        mm.close()
-        amm.close()
+                yield a, b, start, size, bpl, table, fill
+                del table  # before the next piece is parsed: one piece's table alive at a time
+                _release(mm)
+                a = b
+        finally:
+            mm.close()
 
 
-def _parse(amm, a, b, read_opts, parse_opts, conv_opts, pool):
-    """Parse bytes ``a:b`` of Arrow's memory map ``amm`` (a zero-copy buffer slice)."""
+def _pread(fd: int, dest: np.ndarray, offset: int) -> None:
+    """Fill ``dest`` with the file's bytes from ``offset`` (``os.preadv`` may return fewer)."""
+    import os
+
+    view, got = memoryview(dest), 0
+    while got < len(view):
+        k = os.preadv(fd, [view[got:]], offset + got)
+        if k <= 0:
+            raise OSError(f"the file ended {len(view) - got} bytes early (it shrank while it was read?)")
+        got += k
+
+
+def _release(mm) -> None:
+    """Drop the pages of the file's map from this process's resident set (the page cache keeps
+    them): the cuts, the first piece's line count and any diagnosis touched some."""
+    if hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED)
+        except OSError:
+            pass
+
+
+def _newlines(mm, a: int, b: int, step: int = 16 << 20) -> int:
+    """Newlines in ``mm[a:b]``, counted in slices of ``step`` bytes (not one copy of it all)."""
+    return sum(mm[i:min(b, i + step)].count(b"\n") for i in range(a, b, step))
+
+
+def _parse(buf, read_opts, parse_opts, conv_opts, pool):
+    """Parse the bytes of ``buf`` (a piece of whole lines)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    amm.seek(a)
-    buf = amm.read_buffer(b - a)
     try:
         return pacsv.read_csv(buf, read_options=read_opts, parse_options=parse_opts,
                               convert_options=conv_opts, memory_pool=pool), None
@@ -209,7 +240,7 @@ def _grow(arr: np.ndarray, rows: int) -> np.ndarray:
 
 def _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) -> InputError:
     """Find the first bad line of the piece ``mm[a:b]`` and describe it."""
-    line_no = mm[:a].count(b"\n") + 1
+    line_no = _newlines(mm, 0, a) + 1
     text = mm[a:b].decode("utf-8", errors="replace")
     ints = {c for c, t in types.items() if str(t) == "int64"}
     for ln in text.split("\n"):

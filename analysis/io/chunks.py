@@ -11,8 +11,8 @@ with, twice or more (sequential reads, never random ones).
   from the file and others decoded by pyarrow, one group at a time.
 - ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block (a file whose
   samples need a unit conversion is converted whole by the reader: give SI files).
-- imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, 128 MiB of text each),
-  the time checked across pieces with the file's line numbers.
+- imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, :data:`CSV_PIECE_BYTES`
+  of text each), the time checked across pieces with the file's line numbers.
 - generic CSV: the same pieces, after the reader's :func:`~imunoise.analysis.io.genericcsv.layout`
   (columns, units, options) and a first read of at least 100 001 rows, from which the time's
   unit (where neither option nor name gives it) and origin are taken as the whole-file reader
@@ -68,17 +68,21 @@ class Chunked:
         return lambda: (np.ascontiguousarray(b.data) for b in self())
 
 
-def open_chunks(path, format: str | None = None, *, rows: int = 1 << 20, **read_options) -> Chunked:
+#: rows per block of the formats not stored in blocks of their own (``.npy``), by default
+NPY_BLOCK_ROWS = 1 << 20
+
+
+def open_chunks(path, format: str | None = None, *, rows: int | None = None, **read_options) -> Chunked:
     """Open ``path`` for reading in blocks (module docstring); ``rows`` bounds the blocks of the
-    formats that are not stored in blocks of their own (``.npy``). InputError for a format that
-    is not chunked."""
+    formats that are not stored in blocks of their own (``.npy``; default :data:`NPY_BLOCK_ROWS`).
+    InputError for a format that is not chunked."""
     from imunoise.analysis import io
 
     fmt = format or io.detect(path)
     if fmt == "parquet":
         return _parquet(path, read_options)
     if fmt == "npy":
-        return _npy(path, int(rows), read_options)
+        return _npy(path, int(rows or NPY_BLOCK_ROWS), read_options)
     if fmt == "csv":
         return _csv(path, read_options)
     if fmt == "generic-csv":
@@ -110,17 +114,52 @@ def _parquet(path, opts) -> Chunked:
 
 def _npy(path, rows, opts) -> Chunked:
     from imunoise.analysis.io import npy
+    from imunoise.analysis.io._common import check_time
 
-    rec = npy.read(path, mmap=True, **opts)
+    rec = npy.read(path, mmap=True, _check_time=False, **opts)
     n = len(rec)
+    for a in range(0, n, rows):  # the reader's check of the times, a block at a time
+        first = max(a - 1, 0)  # with the previous block's last time: a step back across blocks too
+        check_time(path, np.array(rec.t[first:min(n, a + rows)]), first_sample=first)
+        _drop_pages(rec.t)
 
     def blocks():
         for a in range(0, n, rows):
             b = min(n, a + rows)
             yield Recording(np.array(rec.t[a:b]), np.array(rec.data[a:b], dtype=np.float64), rec.channels,
                             None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
+            _drop_pages(rec.t)
 
     return Chunked(str(path), "npy", tuple(rec.channels), n, blocks)
+
+
+def _drop_pages(view) -> None:
+    """Drop the pages of the memory map behind ``view`` (a view of an ``np.memmap``) from this
+    process's resident set; the page cache keeps them, a later read maps them again. Why: a page
+    of a mapped file counts in the resident memory once read, so a block-by-block read of a map
+    would end with the whole file resident (issue #23: memory flat whatever the length)."""
+    import mmap
+
+    a = view
+    while a is not None and not isinstance(a, mmap.mmap):
+        a = getattr(a, "_mmap", None) or getattr(a, "base", None)
+    if a is not None and hasattr(a, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            a.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
+
+
+
+#: bytes of text per piece of a CSV read in blocks: a quarter of the whole-file reader's (its
+#: text, its Arrow table and its arrays are a piece's memory; Arrow's parser still gets 8 blocks)
+CSV_PIECE_BYTES = 32 << 20
+
+
+def _piece_bytes() -> int:
+    from imunoise.analysis.io import _fastcsv
+
+    return min(CSV_PIECE_BYTES, _fastcsv.PIECE_BYTES)  # read at the call: tests make pieces small
 
 
 def _csv(path, opts) -> Chunked:
@@ -137,7 +176,7 @@ def _csv(path, opts) -> Chunked:
     def blocks():
         line = header_line + 1  # the file line of the next sample
         last = None
-        for arrays in iter_numeric(p, names, groups, skip_lines=header_line):
+        for arrays in iter_numeric(p, names, groups, skip_lines=header_line, piece_bytes=_piece_bytes()):
             t = arrays["t"]
             if len(t) == 0:
                 continue
@@ -165,7 +204,8 @@ def _generic_csv(path, opts) -> Chunked:
         return lay.time_int and "not an integer" in e.problem and e.column == lay.time_col
 
     def pieces():
-        return iter_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim)
+        return iter_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
+                            piece_bytes=_piece_bytes())
 
     def head():  # the first rows the unit is inferred from, or None for an empty file
         got, rows = [], 0

@@ -28,7 +28,7 @@ def sniff(path) -> bool:
 
 
 def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None, accel_unit: str | None = None,
-         time_unit: str | None = None, **_) -> Recording:
+         time_unit: str | None = None, _check_time: bool = True, **_) -> Recording:
     """Read an ``.npy`` recording (see the module docstring for the layout).
 
     Parameters
@@ -41,6 +41,9 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
     gyro_unit, accel_unit, time_unit : str, optional
         Units of the samples and times when not SI (``deg/s``, ``g``, ``ms``, ...): converted (a
         copy of a memory-mapped file).
+    _check_time : bool
+        False: the caller checks the times itself (the block reader, :mod:`imunoise.analysis.io.chunks`,
+        a block at a time, so that the map's pages are not all resident at once).
     """
     p = _common.check_file(path)
     if not sniff(p):
@@ -89,7 +92,8 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
     t = arr[:, 0]
     if t.dtype != np.float64:
         t = t.astype(np.float64)
-    _common.check_time(path, t)
+    if _check_time:
+        _common.check_time(path, t)
     temp = None
     names = list(channels)
     if "temp" in names:

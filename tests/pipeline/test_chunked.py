@@ -240,10 +240,14 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
     _close(_strip(blk), _strip(mem))
 
 
-def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv"])
+def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path, fmt):
     """Peak RSS of the chunked path does not grow with the recording: six times the rows (240 MB
-    more samples), the same peak within 50 MB (the allocator's own scatter, ~20 MB, measured
-    from 1e6 to 1.2e7 rows), where the in-memory analysis's grows by the samples' size."""
+    more samples; for CSV four times, 300 MB more text), the same peak within 50 MB (the
+    allocator's own scatter, ~20 MB, measured from 1e6 to 1.2e7 rows), where the in-memory
+    analysis's grows by the samples' size. The peak is VmHWM, which counts the pages of a mapped
+    file once read: the .npy and CSV readers map their file, and a map read block by block would
+    end with the whole file resident unless its pages are dropped as it goes."""
     import json
     import subprocess
     import sys
@@ -251,14 +255,20 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from imunoise.analysis import io
+
     rng = np.random.default_rng(1)
     paths = {}
-    for n in (1_000_000, 6_000_000):
+    big = 4_000_000 if fmt == "csv" else 6_000_000
+    for n in (1_000_000, big):
         cols = {"t": np.arange(n) / 1000.0}
         for j, c in enumerate(SIX):
             cols[c] = rng.normal(size=n) * 1e-3 + (9.81 if c == "az" else 0.0)
-        paths[n] = tmp_path / f"r{n}.parquet"
-        pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
+        paths[n] = tmp_path / f"r{n}.{fmt}"
+        if fmt == "parquet":
+            pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
+        else:
+            io.write(Recording(cols["t"], np.column_stack([cols[c] for c in SIX]), SIX), paths[n], fmt)
     # VmHWM, this process image's own peak (ru_maxrss keeps the forking parent's across exec)
     code = ("import json, sys\n"
             "def peak():\n"
@@ -271,6 +281,8 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
             # the engine's buffers (fixed, ~0.4 GB at their defaults, reached from 5e6 rows up) made
             # small, so that recordings of a test's size are past them
             "stream.WINDOW, stream.LONG_WINDOW, chunked.BLOCK_ROWS = 1 << 16, 1 << 16, 1 << 16\n"
+            "from imunoise.analysis.io import chunks\n"  # and the readers' blocks
+            "chunks.NPY_BLOCK_ROWS, chunks.CSV_PIECE_BYTES = 1 << 16, 4 << 20\n"
             "d = analyze_path(sys.argv[1], memory_limit=sys.argv[2])\n"
             "print(json.dumps({'path': d['engine']['path'], 'samples': d['samples'],"
             " 'peak': peak()}))\n")
@@ -280,15 +292,16 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path):
         assert out.returncode == 0, out.stderr
         return json.loads(out.stdout.strip().splitlines()[-1])
 
-    small, big = run(paths[1_000_000], "1M"), run(paths[6_000_000], "1M")
-    assert small["path"] == big["path"] == "chunked" and big["samples"] == 6_000_000
-    assert big["peak"] - small["peak"] < 50e6, (small, big)
+    small, large = run(paths[1_000_000], "1M"), run(paths[big], "1M")
+    assert small["path"] == large["path"] == "chunked" and large["samples"] == big
+    assert large["peak"] - small["peak"] < 50e6, (small, large)
     from imunoise.analysis.budget import CHUNKED_BYTES
 
-    assert big["peak"] < CHUNKED_BYTES, (small, big)
-    mem = run(paths[6_000_000], "64G")
-    mem_small = run(paths[1_000_000], "64G")
-    assert mem["path"] == "in_memory" and mem["peak"] - mem_small["peak"] > 240e6, (mem_small, mem)
+    assert large["peak"] < CHUNKED_BYTES, (small, large)
+    if fmt == "parquet":  # the in-memory path, for contrast (the same for every format)
+        mem = run(paths[big], "64G")
+        mem_small = run(paths[1_000_000], "64G")
+        assert mem["path"] == "in_memory" and mem["peak"] - mem_small["peak"] > 240e6, (mem_small, mem)
 
 
 def test_a_generic_csv_whose_integer_times_turn_decimal_is_refused_in_blocks_with_the_line(tmp_path):
