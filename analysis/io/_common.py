@@ -327,11 +327,12 @@ class _RoutedStdout:
         return getattr(self.local, "buf", None) or self.real
 
     def write(self, s):
-        return self._target().write(s)
+        t = self._target()
+        return len(s) if t is None else t.write(s)  # no stream (pythonw, a daemon): print() writes nothing
 
     def flush(self):
         t = self._target()
-        if hasattr(t, "flush"):
+        if t is not None and hasattr(t, "flush"):
             t.flush()
 
     def __getattr__(self, name):  # encoding, isatty, fileno, ... of the real stream

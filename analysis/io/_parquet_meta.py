@@ -11,9 +11,10 @@ attributes, ``schema.column(i)``, ``schema_arrow.names`` and ``.metadata``), and
 ``read_row_group`` opens the file with pyarrow the first time a chunk needs decoding, so a file
 with any other chunk (compressed, dictionary-encoded, integers) reads as before.
 
-Only a flat schema (every column a top-level leaf) with every field the reader uses present and
-of its Thrift type is taken; anything else gives None, and the reader opens the file with pyarrow
-as it always did. Field numbers from the Apache Parquet format specification (parquet.thrift:
+Only a flat schema (every column a top-level leaf) with every field the format requires present
+and of its Thrift type (and each chunk's path that of its column) is taken; anything else gives
+None, and the reader opens the file with pyarrow as it always did, so a footer pyarrow refuses is
+refused with pyarrow's words either way. Field numbers from the Apache Parquet format specification (parquet.thrift:
 FileMetaData, SchemaElement, RowGroup, ColumnChunk, ColumnMetaData, Statistics, KeyValue).
 """
 
@@ -48,10 +49,13 @@ class Statistics:
 class ColumnChunk:
     """One column chunk's metadata, with pyarrow's attribute names (ColumnChunkMetaData)."""
 
-    def __init__(self, cc: dict):
+    def __init__(self, cc: dict, name: bytes):
         md = cc.get(3)
         if not isinstance(md, dict):
             raise _Unusable("meta_data")
+        _int(cc, 2)  # file_offset: required by the format (pyarrow refuses a footer without it)
+        if md.get(3) != [name]:  # path_in_schema: this top-level column's
+            raise _Unusable("path_in_schema")
         ptype, codec = _int(md, 1), _int(md, 4)
         if not 0 <= ptype < len(TYPES) or not 0 <= codec < len(CODECS):
             raise _Unusable("type")
@@ -74,12 +78,13 @@ class ColumnChunk:
 class RowGroup:
     """``RowGroupMetaData``: ``num_rows`` and ``column(i)``."""
 
-    def __init__(self, rg: dict, width: int):
+    def __init__(self, rg: dict, names: list):
         self.num_rows = _int(rg, 3)
+        _int(rg, 2)  # total_byte_size: required
         cols = rg.get(1)
-        if self.num_rows < 0 or not isinstance(cols, list) or len(cols) != width:
+        if self.num_rows < 0 or not isinstance(cols, list) or len(cols) != len(names):
             raise _Unusable("row group")
-        self._cols = [ColumnChunk(c) if isinstance(c, dict) else None for c in cols]
+        self._cols = [ColumnChunk(c, nm) if isinstance(c, dict) else None for c, nm in zip(cols, names)]
         if None in self._cols:
             raise _Unusable("column chunk")
 
@@ -120,7 +125,9 @@ class Footer:
         root = schema[0] if isinstance(schema, list) and schema and isinstance(schema[0], dict) else None
         if root is None or len(schema) != len(leaves) + 1 or _int(root, 5, 0) != len(leaves):
             raise _Unusable("a nested schema")  # every element after the root is a leaf of it
-        cols = []
+        _int(meta, 1)  # version: required (pyarrow refuses a footer without it), as num_rows is
+        self.num_rows = _int(meta, 3)
+        cols, raw = [], []
         for el, (_, max_def, max_rep) in zip(schema[1:], leaves):
             name = el.get(4)
             if not isinstance(name, bytes) or el.get(5):
@@ -129,19 +136,22 @@ class Footer:
                 cols.append(SchemaColumn(name.decode("utf-8"), max_def, max_rep))
             except UnicodeDecodeError:
                 raise _Unusable("name") from None
+            raw.append(name)
         self.schema = _Schema(cols)
         groups = meta.get(4) or []
         if not isinstance(groups, list) or not all(isinstance(g, dict) for g in groups):
             raise _Unusable("row groups")
-        self._groups = [RowGroup(g, len(cols)) for g in groups]
+        self._groups = [RowGroup(g, raw) for g in groups]
         kv = {}
         for item in meta.get(5) or []:
-            if isinstance(item, dict) and isinstance(item.get(1), bytes):
-                if item[1] != b"ARROW:schema":  # pyarrow keeps it out of schema_arrow.metadata too
-                    v = item.get(2)
-                    kv[item[1]] = v if isinstance(v, bytes) else b""
+            if not isinstance(item, dict) or not isinstance(item.get(1), bytes):
+                raise _Unusable("key_value_metadata")  # a KeyValue without its key
+            if item[1] != b"ARROW:schema":  # pyarrow keeps it out of schema_arrow.metadata too
+                v = item.get(2)
+                kv.setdefault(item[1], v if isinstance(v, bytes) else b"")  # a key twice: the first, as pyarrow
         self.schema_arrow = _ArrowSchema(self.schema.names, kv)
         self._arrow = None
+        self.ident = None  # the reader's identity of the file (analysis.io.parquet._identity)
 
     # ParquetFile.metadata is the file's FileMetaData; here the footer is both
     @property

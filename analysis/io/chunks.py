@@ -94,11 +94,10 @@ def open_chunks(path, format: str | None = None, *, rows: int | None = None, **r
 
 
 def _parquet(path, opts) -> Chunked:
-    import pyarrow.parquet as pq
-
     from imunoise.analysis.io import parquet
 
-    md = pq.ParquetFile(str(path)).metadata
+    _p, pf, ident = parquet.open_file(path)
+    md = pf.metadata
     groups = [g for g in range(md.num_row_groups) if md.row_group(g).num_rows]
     if not groups:
         raise InputError(path, "no samples (0 rows)")
@@ -106,7 +105,11 @@ def _parquet(path, opts) -> Chunked:
     chans = parquet.read(path, _row_groups=groups[:1], **opts).channels
 
     def blocks():
-        for g in groups:
+        import os
+
+        for g in groups:  # each block from the file opened here, not one that replaced it since
+            if parquet._identity(os.stat(path)) != ident:
+                raise parquet._changed(path)
             yield parquet.read(path, _row_groups=[g], **opts)
 
     return Chunked(str(path), "parquet", tuple(chans), int(md.num_rows), blocks)
@@ -240,11 +243,7 @@ def _generic_csv(path, opts) -> Chunked:
                 return
             except InputError as e:
                 if is_int_fault(e):
-                    value = e.problem.partition(": ")[2]
-                    raise InputError(path, f"the time column {lay.time_col!r} holds integers in its first rows and "
-                                           f"{value} here, which the bounded-memory path cannot read again as "
-                                           "decimals: analyse the file in memory (a larger --memory-limit) or write "
-                                           "the whole column one way", line=e.line) from None
+                    raise _as_float_fault(path, lay, e) from None
                 raise
             k = arrays["data"].shape[0]
             if k == 0:
@@ -256,6 +255,31 @@ def _generic_csv(path, opts) -> Chunked:
             yield rec
 
     return Chunked(str(path), "generic-csv", tuple(lay.channels), -1, blocks)
+
+
+def _as_float_fault(path, lay, e: InputError) -> InputError:
+    """What to say of a value past the first rows of an integer time column that is no integer:
+    what the whole-file reader, which parses the column again as floats, says of it (text in a
+    number; an empty or non-finite time), and for a number it would take (a decimal), that the
+    blocks cannot go back and parse the rows before it again."""
+    import ast
+
+    try:
+        raw = ast.literal_eval(e.problem.partition(": ")[2])  # the value, as the parser quoted it
+    except (ValueError, SyntaxError):
+        raw = ""
+    try:
+        v = float(raw)
+    except ValueError:
+        if raw.strip() == "":
+            return InputError(path, "time is not a finite number", line=e.line, column=lay.time_col)
+        return InputError(path, f"text in a number: {raw[:40]!r}", line=e.line, column=lay.time_col)
+    if not np.isfinite(v):
+        return InputError(path, "time is not a finite number", line=e.line, column=lay.time_col)
+    return InputError(path, f"the time column holds integers in its first rows and {raw[:40]!r} here, which the "
+                            "bounded-memory path cannot read again as decimals: analyse the file in memory (a "
+                            "larger --memory-limit) or write the whole column one way", line=e.line,
+                      column=lay.time_col)
 
 
 def _rundir(path, opts) -> Chunked:
@@ -374,18 +398,12 @@ def size_of(path, format: str) -> tuple[int, int]:
     import os
 
     if format == "parquet":
-        from imunoise.analysis.io import _parquet_meta, _parquet_plain
+        from imunoise.analysis.io import parquet
 
-        _bad, meta, leaves = _parquet_plain.parse_footer(path)  # a flat file's footer without pyarrow
-        ft = None if meta is None else _parquet_meta.footer(path, meta, leaves)
-        if ft is not None:
-            rows, names = sum(ft.row_group(g).num_rows for g in range(ft.num_row_groups)), ft.schema_arrow.names
-        else:
-            import pyarrow.parquet as pq
-
-            md = pq.read_metadata(str(path))
-            rows, names = md.num_rows, md.schema.to_arrow_schema().names
-        return int(rows), max(1, len(set(names) - {"t", "time", "timestamp", "temp"}))
+        pf = parquet.open_file(path)[1]  # a flat file's footer without pyarrow; InputError if unreadable
+        md = pf.metadata
+        rows = sum(md.row_group(g).num_rows for g in range(md.num_row_groups))
+        return int(rows), max(1, len(set(pf.schema_arrow.names) - {"t", "time", "timestamp", "temp"}))
     if format == "rundir":
         from imunoise.analysis.io import rundir
 

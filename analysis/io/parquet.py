@@ -50,17 +50,7 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
          _row_groups=None, **_) -> Recording:
     """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` / ``time_unit`` (``deg/s``, ``g``,
     ``ms``, ...) when its samples or times are not SI (converted in place, keeping the layout)."""
-    p = _common.check_file(path)
-    if not sniff(p):
-        what = _common.magic_kind(_common.head(p))
-        raise InputError(path, f"not a Parquet file ({what[0] if what else 'no PAR1 signature'})")
-    bad, meta, leaves = _parquet_plain.parse_footer(p)  # before pyarrow's accessors, which abort on these
-    if bad:
-        raise InputError(path, f"damaged Parquet footer: {bad}")
-    # a flat file's footer as parsed here; pyarrow is imported only for a chunk that needs decoding
-    pf = None if meta is None else _parquet_meta.footer(p, meta, leaves)
-    if pf is None:
-        pf = _arrow_file(path, p)
+    p, pf, ident = open_file(path)
     names = pf.schema_arrow.names
     low = {}
     for nm in names:
@@ -135,7 +125,7 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
     threads = col0.compression not in ("UNCOMPRESSED", "NONE")
     # plain float64 chunks (what write() makes) go from the file straight into their destination
     # (analysis.io._parquet_plain); the rest, and any chunk it declines, through pyarrow
-    direct = _Direct.open(p, pf, [nm for nm in want if nm != tns])
+    direct = _Direct.open(path, p, pf, [nm for nm in want if nm != tns], ident)
     filler = _Populate(pf, groups, n, len(channels), tbuf, dbuf)
     pos = 0
     try:
@@ -166,15 +156,58 @@ def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, t
     return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
 
 
-def _arrow_file(path, p):
-    """``p`` opened by pyarrow (``ParquetFile``), or an InputError saying why it cannot be."""
+def open_file(path):
+    """``(path, file, identity)``: the file's footer as the reader uses it (its own parse for a
+    flat file, :mod:`imunoise.analysis.io._parquet_meta`; else ``pyarrow.parquet.ParquetFile``),
+    after the checks that keep pyarrow's accessors from aborting; InputError for what is not a
+    readable Parquet file. The identity (:func:`_identity`) is that of the file the footer came from."""
+    p = _common.check_file(path)
+    if not sniff(p):
+        what = _common.magic_kind(_common.head(p))
+        raise InputError(path, f"not a Parquet file ({what[0] if what else 'no PAR1 signature'})")
+    ident = _identity(os.stat(p))  # the file whose footer is read; every later open must find it
+    bad, meta, leaves = _parquet_plain.parse_footer(p)  # before pyarrow's accessors, which abort on these
+    if bad:
+        raise InputError(path, f"damaged Parquet footer: {bad}")
+    # a flat file's footer as parsed here; pyarrow is imported only for a chunk that needs decoding
+    pf = None if meta is None else _parquet_meta.footer(p, meta, leaves)
+    if pf is None:
+        pf = _arrow_file(path, p, ident)
+    else:
+        pf.ident = ident
+    return p, pf, ident
+
+
+def _identity(st) -> tuple:
+    """What tells a file from its replacement (or from itself rewritten): device, inode, size, mtime."""
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _changed(path) -> InputError:
+    return InputError(path, "the file changed while it was read (replaced or rewritten); read it again once "
+                            "it is complete")
+
+
+def _arrow_file(path, p, ident=None):
+    """``p`` opened by pyarrow (``ParquetFile``), or an InputError saying why it cannot be; with
+    ``ident`` (:func:`_identity` of the file first read), an InputError if the path now names
+    another file or the file changed (pyarrow opens by path, after the footer was read here)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     try:
-        return pq.ParquetFile(p, memory_map=True)
+        pf = pq.ParquetFile(p, memory_map=True)
     except (pa.ArrowException, OSError) as e:
         raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
+    except (UnicodeDecodeError, ValueError) as e:  # a column name that is not UTF-8, say
+        raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
+    try:
+        same = ident is None or _identity(os.stat(p)) == ident
+    except OSError:
+        same = False
+    if not same:
+        raise _changed(path)
+    return pf
 
 
 def _check_sizes(path, p, pf, groups, want, n) -> None:
@@ -248,9 +281,10 @@ class _Direct:
         self.leaves, self.file, self.fd, self.map = leaves, file, file.fileno(), map_
 
     @classmethod
-    def open(cls, p, pf, names) -> "_Direct | None":
+    def open(cls, path, p, pf, names, ident) -> "_Direct | None":
         """None where it cannot be used (no ``os.preadv``, no such columns, the file will not map):
-        pyarrow then reads everything."""
+        pyarrow then reads everything. InputError if ``p`` is no longer the file whose footer was
+        read (``ident``)."""
         import mmap
 
         leaves = {}
@@ -265,6 +299,9 @@ class _Direct:
             f = open(p, "rb", buffering=0)
         except OSError:
             return None
+        if _identity(os.fstat(f.fileno())) != ident:
+            f.close()
+            raise _changed(path)
         try:
             return cls(leaves, f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ))
         except (OSError, ValueError):
@@ -294,7 +331,7 @@ def _row_group(path, pf, g, pos, want, dests, convert, direct, threads) -> int:
         import pyarrow as pa
 
         if isinstance(pf, _parquet_meta.Footer) and pf._arrow is None:
-            pf._arrow = _arrow_file(path, pf.path)  # a chunk to decode: now pyarrow opens the file
+            pf._arrow = _arrow_file(path, pf.path, pf.ident)  # a chunk to decode: now pyarrow opens the file
         try:
             tab = pf.read_row_group(g, columns=rest, use_threads=threads)
         except (pa.ArrowException, OSError) as e:

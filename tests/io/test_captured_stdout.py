@@ -63,3 +63,28 @@ def test_a_capture_inside_a_capture_and_after_an_error(monkeypatch):
     assert sys.stdout is real and outer.getvalue() == "one\none again\n"
     print("two")
     assert real.getvalue() == "two\n"
+
+
+def test_other_threads_print_nothing_when_there_is_no_stdout(monkeypatch):
+    """sys.stdout None (pythonw, some daemons): print() writes nothing; it must not fail in
+    another thread while a reader captures."""
+    monkeypatch.setattr(sys, "stdout", None)
+    inside, done, errors = threading.Event(), threading.Event(), []
+
+    def reader():
+        with captured_stdout() as buf:
+            inside.set()
+            done.wait(5)
+            print("mine")
+        errors.append(buf.getvalue())
+
+    th = threading.Thread(target=reader)
+    th.start()
+    inside.wait(5)
+    try:
+        print("nobody hears this")
+    except Exception as e:  # noqa: BLE001 - the failure this test is about
+        errors.append(e)
+    done.set()
+    th.join(5)
+    assert errors == ["mine\n"] and sys.stdout is None

@@ -125,17 +125,85 @@ def test_our_own_files_are_read_without_importing_pyarrow(tmp_path):
     assert np.array_equal(direct.temp, decoded.temp) and np.array_equal(direct.data, rec.data)
 
 
-@pytest.mark.parametrize("field", ["num_rows", "codec", "encodings"])
-def test_a_footer_missing_what_the_reader_uses_is_left_to_pyarrow(field):
-    """Built from a parsed footer with one field removed or of another type: None, not a guess."""
+@pytest.mark.parametrize("field", ["num_rows", "codec", "encodings", "version", "file_num_rows", "file_offset",
+                                   "path_in_schema", "total_byte_size", "key"])
+def test_a_footer_missing_a_field_is_left_to_pyarrow(field):
+    """Built from a parsed footer with one field the format requires removed or of another type:
+    None (pyarrow then reads the file, and refuses it in its words), not a guess."""
     leaves = [(5, 1, 0)]
-    chunk = {3: {1: 5, 2: [0, 3], 4: 0, 5: 10, 6: 80, 7: 80, 9: 4}}
-    meta = {2: [{4: b"schema", 5: 1}, {1: 5, 3: 1, 4: b"gx"}], 4: [{1: [chunk], 3: 10}]}
+    chunk = {2: 4, 3: {1: 5, 2: [0, 3], 3: [b"gx"], 4: 0, 5: 10, 6: 80, 7: 80, 9: 4}}
+    meta = {1: 2, 2: [{4: b"schema", 5: 1}, {1: 5, 3: 1, 4: b"gx"}], 3: 10, 4: [{1: [chunk], 2: 80, 3: 10}],
+            5: [{1: b"imunoise", 2: b"{}"}]}
     assert pm.footer("x", meta, leaves) is not None
     if field == "num_rows":
         meta[4][0][3] = b"10"
     elif field == "codec":
         del chunk[3][4]
-    else:
+    elif field == "encodings":
         chunk[3][2] = None
+    elif field == "version":
+        del meta[1]
+    elif field == "file_num_rows":
+        del meta[3]
+    elif field == "file_offset":
+        del chunk[2]
+    elif field == "path_in_schema":
+        chunk[3][3] = [b"gy"]
+    elif field == "total_byte_size":
+        del meta[4][0][2]
+    else:
+        del meta[5][0][1]
     assert pm.footer("x", meta, leaves) is None
+
+
+def test_a_key_given_twice_keeps_its_first_value_as_pyarrow_does():
+    meta = {1: 2, 2: [{4: b"schema", 5: 0}], 3: 0, 4: [],
+            5: [{1: b"imunoise", 2: b"1"}, {1: b"imunoise", 2: b"2"}, {1: b"ARROW:schema", 2: b"x"}]}
+    assert pm.footer("x", meta, []).schema_arrow.metadata == {b"imunoise": b"1"}
+
+
+def test_a_column_name_that_is_not_utf8_is_an_input_error(tmp_path):
+    """Left to pyarrow, whose UnicodeDecodeError becomes the reader's InputError (no traceback)."""
+    from imunoise.analysis.errors import InputError
+
+    p = tmp_path / "name.parquet"
+    pq.write_table(pa.table({"t": np.arange(10.0), "gXx": np.zeros(10), "gy": np.zeros(10)}), p,
+                   compression="none", use_dictionary=False, store_schema=False)
+    raw = p.read_bytes()
+    foot = len(raw) - 8 - int.from_bytes(raw[-8:-4], "little")
+    p.write_bytes(raw[:foot] + raw[foot:].replace(b"gXx", b"g\xffx"))
+    with pytest.raises(InputError) as e:
+        io.read(p)
+    assert "unreadable Parquet file" in str(e.value)
+
+
+def test_a_file_replaced_while_it_is_read_is_an_input_error(tmp_path, monkeypatch):
+    """The footer from one file, a chunk to decode opened from its replacement: refused, not mixed."""
+    import os
+
+    from imunoise.analysis.errors import InputError
+
+    def make(path, value):
+        n = 4000
+        temp = pa.array(np.full(n, 20.0 + value), mask=np.arange(n) == 3000)  # a null: row group 1 decoded
+        tab = pa.table({"t": np.arange(n) / 100.0, **{c: np.full(n, value) for c in ("gx", "gy", "gz")},
+                        "temp": temp})
+        pq.write_table(tab, path, compression="none", use_dictionary=False, row_group_size=2000)
+
+    live, new = tmp_path / "live.parquet", tmp_path / "new.parquet"
+    make(live, 1.0)
+    make(new, 2.0)
+    real, calls = pp.read_chunk, []
+
+    def replace_at_first(*a):
+        if not calls:
+            os.replace(new, live)
+        calls.append(1)
+        return real(*a)
+
+    monkeypatch.setattr(pp, "read_chunk", replace_at_first)
+    with pytest.raises(InputError) as e:
+        io.read(live)
+    assert "changed while it was read" in str(e.value)
+    monkeypatch.setattr(pp, "read_chunk", real)
+    assert np.all(io.read(live).data == 2.0)  # read again once it is complete

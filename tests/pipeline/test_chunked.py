@@ -329,6 +329,19 @@ def test_a_generic_csv_whose_integer_times_turn_decimal_is_refused_in_blocks_wit
     finally:
         fc.PIECE_BYTES = old
     assert e.value.line == 250_002 and "integers in its first rows" in str(e.value) and "--memory-limit" in str(e.value)
+    # no number at all there: what the whole-file reader says of it, not that advice
+    for cell, said in (("abc", "text in a number: 'abc'"), ("", "time is not a finite number")):
+        rows[250_000] = cell + "," + rows[250_000].split(",", 1)[1]
+        path.write_text("time_ms,gyro_x,gyro_y,gyro_z\n" + "\n".join(rows) + "\n")
+        with pytest.raises(InputError) as whole:
+            io.read(path)
+        old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 18
+        try:
+            with pytest.raises(InputError) as blocks:
+                list(open_chunks(path)())
+        finally:
+            fc.PIECE_BYTES = old
+        assert str(blocks.value) == str(whole.value) and said in str(whole.value)
 
 
 def _run_dir(root, rec, files: int, *, overlap=False):
