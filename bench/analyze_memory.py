@@ -1,7 +1,7 @@
 """``imunoise analyze`` of multi-hour recordings: bounded memory against in memory (issue #23).
 
     .venv/bin/python -m bench.analyze_memory [--hours 1,6,24] [--memory-hours 1,6,24] [--rate 1000]
-                                             [--limit 1G] [--dir DIR]
+                                             [--limit 1G] [--dir DIR] [--format parquet|csv|npy]
 
 For each length, a six-channel recording at ``--rate`` (white noise, a random walk and gravity on
 az, a temperature column) is written block by block as imunoise writes Parquet (float64, PLAIN,
@@ -12,6 +12,8 @@ Reported per run: wall time of the whole command, its peak resident memory (VmHW
 image, read as it exits), the path it took, and for the lengths both ran the ratio of the wall
 times and the largest relative difference of any ADEV value between the two documents. The
 files and the phase spool go to ``--dir`` (default the system's temporary directory).
+``--format csv`` or ``npy`` writes the same samples as imunoise CSV (Arrow's CSV writer, block by
+block, under imunoise's header) or as a ``.npy`` array of (n, 8) float64 instead.
 """
 
 from __future__ import annotations
@@ -65,6 +67,38 @@ def write(path: Path, n: int, rate: float, seed: int = 1) -> None:
             w.write_table(pa.table(cols, schema=schema), row_group_size=rows)
 
 
+def write_as(fmt: str, path: Path, n: int, rate: float, work: Path) -> None:
+    """The recording :func:`write` makes, as ``fmt`` (parquet, csv, npy), written a block at a time."""
+    if fmt == "parquet":
+        write(path, n, rate)
+        return
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    src = work / "source.parquet"
+    write(src, n, rate)
+    names = ("t", *CHANNELS, "temp")
+    pf = pq.ParquetFile(str(src))
+    if fmt == "csv":
+        with open(path, "wb") as f:
+            f.write((",".join(names) + "\n").encode())
+            for b in pf.iter_batches(batch_size=1 << 20):
+                pacsv.write_csv(b, f, write_options=pacsv.WriteOptions(include_header=False))
+    elif fmt == "npy":
+        out = np.lib.format.open_memmap(str(path), mode="w+", dtype=np.float64, shape=(n, len(names)))
+        pos = 0
+        for b in pf.iter_batches(batch_size=1 << 20):
+            k = b.num_rows
+            for j, c in enumerate(names):
+                out[pos:pos + k, j] = b.column(c).to_numpy()
+            pos += k
+        out.flush()
+        del out
+    else:
+        raise SystemExit(f"--format must be parquet, csv or npy, not {fmt!r}")
+    src.unlink()
+
+
 def run(path: Path, limit: str, out: Path, spool: str) -> dict:
     env = dict(os.environ, TMPDIR=spool)
     t0 = time.perf_counter()
@@ -93,20 +127,22 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--limit", default="1G")
     ap.add_argument("--dir", default=None)
-    ap.add_argument("--keep", action="store_true", help="keep the Parquet files")
+    ap.add_argument("--keep", action="store_true", help="keep the recordings")
+    ap.add_argument("--format", default="parquet", choices=("parquet", "csv", "npy"))
     a = ap.parse_args(argv)
     hours = [float(h) for h in a.hours.split(",") if h]
     mem_hours = {float(h) for h in a.memory_hours.split(",") if h}
     work = Path(a.dir or tempfile.mkdtemp(prefix="imunoise-bench-"))
     work.mkdir(parents=True, exist_ok=True)
-    print(f"imunoise analyze, six channels at {a.rate:g} Hz, Parquet as imunoise writes it; "
+    what = {"parquet": "Parquet as imunoise writes it", "csv": "imunoise CSV", "npy": ".npy"}[a.format]
+    print(f"imunoise analyze, six channels at {a.rate:g} Hz, {what}; "
           f"chunked: --memory-limit {a.limit}; in memory: --memory-limit 64G")
     print(f"{'hours':>6} {'rows':>11} {'file GB':>8} {'path':>9} {'wall s':>8} {'peak MiB':>9} {'x in-mem':>9} {'max rel':>9}")
     for h in hours:
         n = int(round(h * 3600 * a.rate))
-        f = work / f"r{h:g}h.parquet"
+        f = work / f"r{h:g}h.{a.format}"
         if not f.exists():
-            write(f, n, a.rate)
+            write_as(a.format, f, n, a.rate, work)
         size = f.stat().st_size / 1e9
         res = {}
         for kind, limit in (("chunked", a.limit), ("in_memory", "64G")):
