@@ -207,12 +207,23 @@ def segment(t, temp, *, method: str = "auto", tolerance_c: float = 0.5, min_dura
     t = np.asarray(t, dtype=float)
     temp = np.asarray(temp, dtype=float)
     ts, T, idx = _per_second(t, temp)
-    n = len(t)
-    duration = float(t[-1] - t[0]) if n > 1 else 0.0
+    return segment_seconds(ts, T, idx, len(t), lambda i: float(t[i]), method=method, tolerance_c=tolerance_c,
+                           min_duration_s=min_duration_s, settle_s=settle_s, bin_width_c=bin_width_c, source=source)
+
+
+def segment_seconds(ts, T, idx, n: int, t_at, *, method: str = "auto", tolerance_c: float = 0.5,
+                    min_duration_s: float = 1200.0, settle_s: float = 300.0, bin_width_c: float = 5.0,
+                    source: str = "the recording") -> Segmentation:
+    """:func:`segment` from the run's whole seconds (:func:`_per_second`: their start times, mean
+    temperatures, first samples), its number of samples ``n`` and ``t_at(i)``, the time of sample
+    ``i`` (asked of the first and last samples and of the first and last of each segment), for a
+    recording read in blocks (:mod:`imunoise.analysis.thermal_blocks`). The options are checked by
+    :func:`segment`."""
+    duration = t_at(n - 1) - t_at(0) if n > 1 else 0.0
     base = dict(tolerance_c=float(tolerance_c), min_duration_s=float(min_duration_s), settle_s=float(settle_s))
     if method in ("auto", "plateaus"):
         plats = _plateaus(ts, T, idx, n, tolerance_c, min_duration_s, settle_s)
-        covered = sum(t[min(s.stop, n) - 1] - t[s.start] for s in plats)
+        covered = sum(t_at(min(s.stop, n) - 1) - t_at(s.start) for s in plats)
         if method == "plateaus" or (len(plats) >= 2 and covered >= 0.4 * duration):
             if not plats:
                 span = float(np.nanmax(T) - np.nanmin(T))
@@ -369,47 +380,67 @@ def analyze_by_temperature(recording: Recording, *, method: str = "auto", tolera
     the compensated run); ``bias_degree`` defaults to min(2, segments - 1)."""
     from imunoise.analysis.pipeline import analyze
 
-    prog = progress or (lambda f, m: None)
     src = recording.source or "the recording"
     seg = segment(recording.t, recording.temp, method=method, tolerance_c=tolerance_c, min_duration_s=min_duration_s,
                   settle_s=settle_s, bin_width_c=bin_width_c, source=src)
+    t = recording.t
+
+    def analyze_rows(s):
+        sub = Recording(t[s.start:s.stop], recording.data[s.start:s.stop].copy(), recording.channels,
+                        None if recording.temp is None else recording.temp[s.start:s.stop], source=src)
+        return analyze(sub, **options)
+
+    def compensated_run(models, deg):
+        return _compensated(recording, models, deg, options) if recording.temp is not None else None
+
+    ts, T, _ = _per_second(t, np.asarray(recording.temp, dtype=float))
+    return thermal_document(src, recording.channels, seg, len(t), lambda i: float(t[i]), ts, T, analyze_rows,
+                            compensated_run, bias_degree=bias_degree, compensate=compensate,
+                            tolerance_c=tolerance_c, progress=progress)
+
+
+def thermal_document(src: str, channels, seg: Segmentation, n: int, t_at, ts, T, analyze_rows, compensated_run, *,
+                     bias_degree: int | None, compensate: bool, tolerance_c: float, progress=None) -> dict:
+    """The ``imunoise.thermal/1`` document of a segmented run, however its samples are held:
+    ``analyze_rows(segment)`` gives the ``imunoise.analysis/1`` document of a segment's rows,
+    ``compensated_run(models, degree)`` the entry of the run with each channel's bias polynomial
+    subtracted (None without it), ``t_at(i)`` the time of sample ``i``, ``ts, T`` the run's whole
+    seconds and their temperatures (:func:`_per_second`)."""
+    prog = progress or (lambda f, m: None)
+    t0 = t_at(0)
     rate = None
     segments = []
     for k, s in enumerate(seg.segments):
         prog(0.8 * k / len(seg.segments), f"segment {k + 1} of {len(seg.segments)} at {s.temp_c:.3g} degC")
-        sub = Recording(recording.t[s.start:s.stop], recording.data[s.start:s.stop].copy(), recording.channels,
-                        None if recording.temp is None else recording.temp[s.start:s.stop], source=src)
-        doc = analyze(sub, **options)
+        doc = analyze_rows(s)
         rate = rate or doc["rate_hz"]
         # the segment's whole channel block (terms, slope reading, fit, checks: what the exports
         # read), with the mean as the bias at this temperature (its interval: _set_mean_sd)
         chans = {c: {**ch, "mean": {"value": ch.get("mean"), "unit": ch["unit"]}} for c, ch in doc["channels"].items()}
         segments.append({"temp_c": s.temp_c, "temp_lo_c": s.temp_lo_c, "temp_hi_c": s.temp_hi_c,
-                         "direction": s.direction, "t_start_s": float(recording.t[s.start] - recording.t[0]),
-                         "t_end_s": float(recording.t[s.stop - 1] - recording.t[0]), "duration_s": doc["duration_s"],
+                         "direction": s.direction, "t_start_s": t_at(s.start) - t0,
+                         "t_end_s": t_at(s.stop - 1) - t0, "duration_s": doc["duration_s"],
                          "samples": doc["samples"], "checks": doc.get("checks", []), "channels": chans})
     prog(0.8, "trends")
-    run_s = float(recording.t[-1] - recording.t[0]) if len(recording.t) > 1 else 0.0
+    run_s = t_at(n - 1) - t0 if n > 1 else 0.0
     _set_mean_sd(segments, run_s, None)
     deg = min(2, len(segments) - 1) if bias_degree is None else int(bias_degree)
-    trends, bias_models = _bias_trends(segments, recording.channels, deg)
+    trends, bias_models = _bias_trends(segments, channels, deg)
     compensated = None
-    if compensate and bias_models and recording.temp is not None:
+    if compensate and bias_models:
         prog(0.85, "the temperature-compensated run")
-        compensated = _compensated(recording, bias_models, deg, options)
+        compensated = compensated_run(bias_models, deg)
+    if compensated is not None:
         # the bias intervals again with the whole run's B and K (a segment cannot see the slow
         # terms), and the polynomial refitted with them; the compensated run keeps the first fit
         _set_mean_sd(segments, run_s, {c: ch["terms"] for c, ch in compensated["channels"].items()})
-        trends, _ = _bias_trends(segments, recording.channels, deg)
+        trends, _ = _bias_trends(segments, channels, deg)
         compensated["bias_sd_from"] = "this run's B and K"
     temps = np.array([s["temp_c"] for s in segments])
-    for c in recording.channels:
+    for c in channels:
         tr = trends[c]
-        ok = [i for i, s in enumerate(segments) if c in s["channels"] and s["channels"][c]["mean"]["value"] is not None
-              and s["channels"][c]["mean"]["sd"] > 0]
-        unit = SI_UNIT[sensor_of(c)]
-        for T in ("N", "B", "K"):
-            pts = [(temps[i], segments[i]["channels"][c]["terms"][T]) for i in range(len(segments))
+        for T_ in ("N", "B", "K"):
+            pts = [(temps[i], segments[i]["channels"][c]["terms"][T_]) for i in range(len(segments))
                    if c in segments[i]["channels"]]
             est = [(x, t) for x, t in pts if t.get("value") is not None and t.get("lo") is not None
                    and t.get("hi") is not None and t["hi"] > t["lo"]]
@@ -418,21 +449,20 @@ def analyze_by_temperature(recording: Recording, *, method: str = "auto", tolera
                 y = np.array([p[1]["value"] for p in est])
                 sd = np.array([(p[1]["hi"] - p[1]["lo"]) / (2 * Z95) for p in est])
                 line = _trend_line(x, y, sd)
-                tr[T] = {"per_degC": {k: line[k] for k in ("value", "lo", "hi")}, "p_no_dependence": line["p_no_dependence"],
-                         "value_at_c": {"temp_c": line["at_c"], "value": line["value_at_c"]}, "unit": pts[0][1].get("unit"),
-                         "segments": line["segments"]}
+                tr[T_] = {"per_degC": {k: line[k] for k in ("value", "lo", "hi")}, "p_no_dependence": line["p_no_dependence"],
+                          "value_at_c": {"temp_c": line["at_c"], "value": line["value_at_c"]}, "unit": pts[0][1].get("unit"),
+                          "segments": line["segments"]}
             else:
-                tr[T] = {"per_degC": None, "p_no_dependence": None,
-                         "reason": f"{len(est)} segment(s) estimate {T} (a trend needs 3)"}
+                tr[T_] = {"per_degC": None, "p_no_dependence": None,
+                          "reason": f"{len(est)} segment(s) estimate {T_} (a trend needs 3)"}
         tr["hysteresis"] = _hysteresis(segments, c, 2.0 * tolerance_c)
     prog(1.0, "done")
-    ts, T, _ = _per_second(recording.t, np.asarray(recording.temp, dtype=float))
     return {
-        "schema": SCHEMA, "source": src, "rate_hz": rate, "duration_s": float(recording.t[-1] - recording.t[0]),
+        "schema": SCHEMA, "source": src, "rate_hz": rate, "duration_s": t_at(n - 1) - t0,
         "segmentation": {"method": seg.method, "reason": seg.reason, "tolerance_c": seg.tolerance_c,
                          "min_duration_s": seg.min_duration_s, "settle_s": seg.settle_s, "bin_width_c": seg.bin_width_c,
                          "segments": len(segments)},
-        "profile": _profile(ts - recording.t[0], T),
+        "profile": _profile(ts - t0, T),
         "segments": segments, "trends": trends, "compensated": compensated, "confidence": 0.95,
         "bias_uncertainty": "the 95 % interval of each segment's mean: +-1.96 sd, sd^2 = 3Q^2/T^2 + N^2/T + B1(M,0) "
                             "(2 ln 2/pi) B^2 + K^2 (t_0 + T/3) + R^2 T^2/2 of the fitted model (T the segment's "
@@ -512,6 +542,11 @@ def _compensated(recording: Recording, models: dict, degree: int, options: dict)
         if c in models:
             data[:, k] -= np.polyval(models[c][::-1], temp)
     doc = analyze(Recording(recording.t, data, recording.channels, recording.temp, source=recording.source), **options)
+    return compensated_entry(doc, degree)
+
+
+def compensated_entry(doc: dict, degree: int) -> dict:
+    """The document's ``compensated``: from the analysis of the run with the bias polynomials subtracted."""
     return {"applied": True, "model": f"each channel's bias(T) polynomial of degree {degree} (trends.CH.bias), "
                                       "subtracted at each sample's temperature",
             "channels": {c: {k: ch.get(k) for k in ("sensor", "unit", "terms", "tau", "adev", "lo", "hi", "fit", "slope",
