@@ -540,8 +540,6 @@ def _chunked_path(path, format, io, ropts, options):
     note["in_memory_estimate_bytes"] = int(need)
     if need <= limit:
         return None, dict(note, path="in_memory")
-    if options.get("by_temperature") is not None:
-        return None, dict(note, path="in_memory", reason="the analysis by temperature reads the recording whole")
     opts = {k: v for k, v in ropts.items() if k != "progress"}
     if fmt == "rundir":  # in blocks only where its files follow each other in time, without options
         from imunoise.analysis.errors import InputError
@@ -582,7 +580,14 @@ def _analyze_path(path, format, io, ropts, progress, calibration, options):
     if chunked is not None:
         if calibration is not None:
             chunked = _calibrated(chunked, calibration)
-        doc = analyze_chunked(chunked, progress=sub, **options)
+        thermal = options.pop("by_temperature", None)
+        if thermal is not None:  # per temperature, in blocks too (imunoise.thermal/1)
+            from imunoise.analysis.thermal_blocks import analyze_by_temperature_blocks
+
+            doc = analyze_by_temperature_blocks(chunked, memory_limit=engine["memory_limit_bytes"], progress=sub,
+                                                **thermal, **options)
+        else:
+            doc = analyze_chunked(chunked, progress=sub, **options)
         if not doc.get("source"):
             doc["source"] = str(path)
     else:

@@ -195,13 +195,7 @@ def segment(t, temp, *, method: str = "auto", tolerance_c: float = 0.5, min_dura
     InputError
         No temperature, or nothing long enough to analyse (one line naming ``source``).
     """
-    if method not in ("auto", "plateaus", "bins"):
-        raise ValueError(f"method must be auto, plateaus or bins, not {method!r}")
-    for name, v in (("tolerance_c", tolerance_c), ("min_duration_s", min_duration_s), ("bin_width_c", bin_width_c)):
-        if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
-            raise ValueError(f"{name} must be a positive number, not {v!r}")
-    if not (settle_s >= 0):
-        raise ValueError(f"settle_s must be >= 0, not {settle_s!r}")
+    check_options(method, tolerance_c, min_duration_s, settle_s, bin_width_c)
     if temp is None or not np.any(np.isfinite(temp)):
         raise InputError(source, "no temperature column (temp, degC): --by-temperature needs the sensor's temperature")
     t = np.asarray(t, dtype=float)
@@ -209,6 +203,17 @@ def segment(t, temp, *, method: str = "auto", tolerance_c: float = 0.5, min_dura
     ts, T, idx = _per_second(t, temp)
     return segment_seconds(ts, T, idx, len(t), lambda i: float(t[i]), method=method, tolerance_c=tolerance_c,
                            min_duration_s=min_duration_s, settle_s=settle_s, bin_width_c=bin_width_c, source=source)
+
+
+def check_options(method, tolerance_c, min_duration_s, settle_s, bin_width_c) -> None:
+    """ValueError for a segmentation option out of its range (:func:`segment`'s parameters)."""
+    if method not in ("auto", "plateaus", "bins"):
+        raise ValueError(f"method must be auto, plateaus or bins, not {method!r}")
+    for name, v in (("tolerance_c", tolerance_c), ("min_duration_s", min_duration_s), ("bin_width_c", bin_width_c)):
+        if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
+            raise ValueError(f"{name} must be a positive number, not {v!r}")
+    if not (settle_s >= 0):
+        raise ValueError(f"settle_s must be >= 0, not {settle_s!r}")
 
 
 def segment_seconds(ts, T, idx, n: int, t_at, *, method: str = "auto", tolerance_c: float = 0.5,

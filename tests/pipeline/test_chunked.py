@@ -413,3 +413,68 @@ def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
     assert parts["samples"] == full["samples"] == 300_000 and parts["channels"] == full["channels"]
     assert parts["rate_hz"] == pytest.approx(full["rate_hz"], rel=1e-9)
     assert parts["duration_s"] == pytest.approx(full["duration_s"], rel=1e-9)
+
+
+# --------------------------------------------------------------------------- by temperature
+
+
+@pytest.mark.parametrize("bins", ["auto", "4"])
+def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins):
+    """A chamber run (steps and ramps; for bins=4, the ramps' bins) with gaps in its temperature
+    column, as Parquet in small row groups: the thermal document down the in-memory path, in
+    blocks with each segment's rows read into memory (those equal bit for bit but for the
+    compensated run, analysed in blocks), and in blocks throughout (a limit no segment fits)."""
+    from imunoise.analysis import budget, thermal
+    from imunoise.analysis.io import parquet
+    from imunoise.analysis.pipeline import analyze_path
+    from tests.noise.test_thermal import chamber
+
+    rec = chamber(4, plateau_s=1500.0, ramp_s=600.0, steps=(0.0, 25.0, 50.0, 70.0))
+    temp = rec.temp.copy()
+    temp[:3] = np.nan  # before the first reading: np.interp holds the first
+    temp[70_000:70_500] = np.nan  # straddling a row group's end (2^16)
+    temp[-2:] = np.nan
+    rec = Recording(rec.t, rec.data, rec.channels, temp, "", {})
+    path = tmp_path / "chamber.parquet"
+    parquet.write(rec, path, row_group_size=1 << 16)
+    opts = thermal.options_from(bins=bins, min_plateau_s=900.0)
+    mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
+    fits = int(budget.in_memory_bytes(len(rec), 2) // 2)  # the run does not fit, a segment does
+    part = analyze_path(str(path), by_temperature=opts, memory_limit=fits)
+    blk = analyze_path(str(path), by_temperature=opts, memory_limit=1)
+    assert mem["schema"] == "imunoise.thermal/1" and len(mem["segments"]) >= 3
+    assert mem["engine"]["path"] == "in_memory" and part["engine"]["path"] == blk["engine"]["path"] == "chunked"
+    a, b = _strip(mem), _strip(part)
+    for k in ("profile", "segmentation", "duration_s", "rate_hz", "source"):
+        assert a[k] == b[k], k
+    for sa, sb in zip(a["segments"], b["segments"]):  # the segments' own analyses, bit for bit (their
+        for c in sa["channels"]:  # means' intervals take the compensated run's B and K, within 1e-12)
+            assert {k: v for k, v in sa["channels"][c].items() if k != "mean"} == \
+                {k: v for k, v in sb["channels"][c].items() if k != "mean"}
+    _close(b, a)
+    _close(_strip(blk), a)
+    assert mem["compensated"] is not None
+
+
+def test_seconds_in_blocks_are_the_seconds_of_the_whole_run():
+    """thermal_blocks.seconds against thermal._per_second, blocks that split seconds anywhere."""
+    from imunoise.analysis import thermal
+    from imunoise.analysis.thermal_blocks import seconds
+
+    rng = np.random.default_rng(5)
+    n = 20_000
+    t = np.cumsum(rng.uniform(0.005, 0.015, n)) + 1000.3
+    t[5000:5003] = t[5000]  # repeated times
+    tp = 20 + np.cumsum(rng.normal(0, 0.01, n))
+    tp[rng.random(n) < 0.2] = np.nan
+    tp[9000:9400] = np.nan  # whole seconds without a reading: dropped
+    rec = Recording(t, np.zeros((n, 1)), ("gx",), tp, "", {})
+    for rows in (1, 7, 333, 4096, n):
+        sec = seconds(_chunked(rec, rows), "x")
+        ts, T, idx = thermal._per_second(t, tp)
+        np.testing.assert_array_equal(sec.ts, ts)
+        np.testing.assert_array_equal(sec.T, T)
+        np.testing.assert_array_equal(sec.idx, idx)
+        assert sec.n == n and sec.t_at(0) == t[0] and sec.t_at(n - 1) == t[-1]
+        for i in idx[1:]:
+            assert sec.t_at(int(i)) == t[i] and sec.t_at(int(i) - 1) == t[i - 1]
