@@ -12,7 +12,8 @@ Reported per run: wall time of the whole command, its peak resident memory (VmHW
 image, read as it exits), the path it took, and for the lengths both ran the ratio of the wall
 times and the largest relative difference of any ADEV value between the two documents. The
 files and the phase spool go to ``--dir`` (default the system's temporary directory).
-``--format csv`` or ``npy`` writes the same samples as imunoise CSV (Arrow's CSV writer, block by
+``--by-temperature`` gives the recording a chamber's four temperature steps (gx's bias following
+them) and analyses it by temperature. ``--format csv`` or ``npy`` writes the same samples as imunoise CSV (Arrow's CSV writer, block by
 block, under imunoise's header) or as a ``.npy`` array of (n, 8) float64 instead.
 """
 
@@ -43,7 +44,21 @@ sys.exit(rc)
 """
 
 
-def write(path: Path, n: int, rate: float, seed: int = 1) -> None:
+#: --by-temperature: the chamber's steps (degC), each a quarter of the run, its first tenth a ramp
+STEPS = (-10.0, 10.0, 30.0, 50.0)
+
+
+def chamber(t: np.ndarray, duration: float) -> np.ndarray:
+    """The temperature of a step profile over ``duration`` seconds (:data:`STEPS`)."""
+    step = duration / len(STEPS)
+    k = np.minimum((t // step).astype(int), len(STEPS) - 1)
+    into = (t - k * step) / (0.1 * step)
+    prev = np.asarray(STEPS)[np.maximum(k - 1, 0)]
+    here = np.asarray(STEPS)[k]
+    return np.where((k > 0) & (into < 1.0), prev + (here - prev) * np.clip(into, 0, 1), here)
+
+
+def write(path: Path, n: int, rate: float, seed: int = 1, thermal: bool = False) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -63,20 +78,23 @@ def write(path: Path, n: int, rate: float, seed: int = 1) -> None:
             walk = walk + steps.sum(axis=0)
             y[:, 5] += 9.80665
             t = np.arange(a, a + m) / rate
-            cols = {"t": t, **{c: y[:, j] for j, c in enumerate(CHANNELS)}, "temp": 25.0 + 0.5 * np.sin(t / 3600.0)}
+            temp = chamber(t, n / rate) if thermal else 25.0 + 0.5 * np.sin(t / 3600.0)
+            if thermal:
+                y[:, 0] += 1e-5 * (temp - 25.0)  # gx's bias follows the temperature
+            cols = {"t": t, **{c: y[:, j] for j, c in enumerate(CHANNELS)}, "temp": temp}
             w.write_table(pa.table(cols, schema=schema), row_group_size=rows)
 
 
-def write_as(fmt: str, path: Path, n: int, rate: float, work: Path) -> None:
+def write_as(fmt: str, path: Path, n: int, rate: float, work: Path, thermal: bool = False) -> None:
     """The recording :func:`write` makes, as ``fmt`` (parquet, csv, npy), written a block at a time."""
     if fmt == "parquet":
-        write(path, n, rate)
+        write(path, n, rate, thermal=thermal)
         return
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
     src = work / "source.parquet"
-    write(src, n, rate)
+    write(src, n, rate, thermal=thermal)
     names = ("t", *CHANNELS, "temp")
     pf = pq.ParquetFile(str(src))
     if fmt == "csv":
@@ -99,11 +117,11 @@ def write_as(fmt: str, path: Path, n: int, rate: float, work: Path) -> None:
     src.unlink()
 
 
-def run(path: Path, limit: str, out: Path, spool: str) -> dict:
+def run(path: Path, limit: str, out: Path, spool: str, extra=()) -> dict:
     env = dict(os.environ, TMPDIR=spool)
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-c", WRAP, "analyze", str(path), "--json", str(out), "-q",
-                        "--memory-limit", limit], capture_output=True, text=True, env=env)
+                        "--memory-limit", limit, *extra], capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"imunoise analyze failed: {p.stderr.strip()[-2000:]}")
@@ -113,6 +131,11 @@ def run(path: Path, limit: str, out: Path, spool: str) -> dict:
 
 
 def _max_rel(a: dict, b: dict) -> float:
+    if "segments" in a:  # a thermal document: every segment's, and the compensated run's
+        parts = [(sa, sb) for sa, sb in zip(a["segments"], b["segments"])]
+        if a.get("compensated") and b.get("compensated"):
+            parts.append((a["compensated"], b["compensated"]))
+        return max(_max_rel(x, y) for x, y in parts)
     worst = 0.0
     for c in a["channels"]:
         x, y = np.array(a["channels"][c]["adev"], float), np.array(b["channels"][c]["adev"], float)
@@ -129,6 +152,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dir", default=None)
     ap.add_argument("--keep", action="store_true", help="keep the recordings")
     ap.add_argument("--format", default="parquet", choices=("parquet", "csv", "npy"))
+    ap.add_argument("--by-temperature", action="store_true",
+                    help="a chamber's four temperature steps in the recording, analysed with --by-temperature")
     a = ap.parse_args(argv)
     hours = [float(h) for h in a.hours.split(",") if h]
     mem_hours = {float(h) for h in a.memory_hours.split(",") if h}
@@ -140,15 +165,18 @@ def main(argv=None) -> int:
     print(f"{'hours':>6} {'rows':>11} {'file GB':>8} {'path':>9} {'wall s':>8} {'peak MiB':>9} {'x in-mem':>9} {'max rel':>9}")
     for h in hours:
         n = int(round(h * 3600 * a.rate))
-        f = work / f"r{h:g}h.{a.format}"
+        f = work / f"r{h:g}h{'-chamber' if a.by_temperature else ''}.{a.format}"
         if not f.exists():
-            write_as(a.format, f, n, a.rate, work)
+            write_as(a.format, f, n, a.rate, work, thermal=a.by_temperature)
+        extra = ()
+        if a.by_temperature:  # plateaus of half a step after 60 s of settling
+            extra = ("--by-temperature", "--min-plateau", f"{h * 3600 / len(STEPS) / 2:g}", "--settle", "60")
         size = f.stat().st_size / 1e9
         res = {}
         for kind, limit in (("chunked", a.limit), ("in_memory", "64G")):
             if kind == "in_memory" and h not in mem_hours:
                 continue
-            res[kind] = run(f, limit, work / f"{kind}.json", str(work))
+            res[kind] = run(f, limit, work / f"{kind}.json", str(work), extra)
         for kind, r in res.items():
             ratio = rel = ""
             if kind == "chunked" and "in_memory" in res:
