@@ -46,6 +46,7 @@ class Seconds:
     t_last: float
     firsts: list = field(default_factory=list)  # (sample, t, temp) of each block's first finite temperature
     lasts: list = field(default_factory=list)  # and of its last
+    any_missing: bool = False  # a sample without a finite temperature, anywhere in the run
 
     def t_at(self, i: int) -> float:
         """The time of sample ``i``: the first or the last of the run, a kept second's first, or
@@ -70,7 +71,7 @@ def seconds(chunked: Chunked, source: str) -> Seconds:
     pos = 0
     parts = {"ts": [], "T": [], "idx": [], "before": []}
     prev_last = np.nan  # the time of the sample before the carried rows
-    firsts, lasts, t_last, any_temp = [], [], None, False
+    firsts, lasts, t_last, any_temp, any_missing = [], [], None, False, False
 
     def emit(t, tp, first_sample, final):
         """The whole seconds of rows t, tp (from sample first_sample): all of them if final, else
@@ -99,6 +100,7 @@ def seconds(chunked: Chunked, source: str) -> Seconds:
             continue
         tp = np.full(k, np.nan) if b.temp is None else np.asarray(b.temp, dtype=float)
         fin = np.flatnonzero(np.isfinite(tp))
+        any_missing = any_missing or fin.size < k
         if fin.size:
             any_temp = True
             firsts.append((pos + int(fin[0]), float(t[fin[0]]), float(tp[fin[0]])))
@@ -120,7 +122,8 @@ def seconds(chunked: Chunked, source: str) -> Seconds:
     if carry_t is not None and len(carry_t):
         emit(carry_t, carry_tp, carry_pos, final=True)
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in parts.items()}
-    return Seconds(cat["ts"], cat["T"], cat["idx"].astype(np.int64), cat["before"], pos, t0, t_last, firsts, lasts)
+    return Seconds(cat["ts"], cat["T"], cat["idx"].astype(np.int64), cat["before"], pos, t0, t_last, firsts, lasts,
+                   any_missing)
 
 
 def _whole_seconds(t, tp, sec):
@@ -134,17 +137,43 @@ def _whole_seconds(t, tp, sec):
 
 
 def rows(chunked: Chunked, start: int, stop: int, source: str) -> Iterator[Recording]:
-    """The blocks of rows ``start:stop`` of the recording (copies of the blocks' slices)."""
+    """The blocks of rows ``start:stop`` of the recording (views of the blocks' slices)."""
     pos = 0
-    for b in chunked():
-        k = len(b.t)
-        a, e = max(start, pos), min(stop, pos + k)
-        if a < e:
-            yield Recording(b.t[a - pos:e - pos], b.data[a - pos:e - pos], b.channels,
-                            None if b.temp is None else b.temp[a - pos:e - pos], source, {})
-        pos += k
-        if pos >= stop:
-            return
+    it = chunked()
+    try:
+        for b in it:
+            k = len(b.t)
+            a, e = max(start, pos), min(stop, pos + k)
+            if a < e:
+                yield Recording(b.t[a - pos:e - pos], b.data[a - pos:e - pos], b.channels,
+                                None if b.temp is None else b.temp[a - pos:e - pos], source, {})
+            pos += k
+            if pos >= stop:
+                return
+    finally:
+        it.close()  # the reader's file, now, not when the generator is collected
+
+
+def _read_rows(chunked: Chunked, start: int, stop: int, source: str) -> Recording:
+    """Rows ``start:stop`` in memory, copied into arrays of their size block by block (never all
+    the blocks and their join at once): as the in-memory path's segment (C-ordered samples)."""
+    k = stop - start
+    t = np.empty(k)
+    data = np.empty((k, len(chunked.channels)))
+    temp, channels, q = None, None, 0
+    for b in rows(chunked, start, stop, source):
+        m = len(b.t)
+        channels = b.channels
+        t[q:q + m] = b.t
+        data[q:q + m] = b.data
+        if b.temp is not None:
+            if temp is None:
+                temp = np.full(k, np.nan)
+            temp[q:q + m] = b.temp
+        q += m
+    if temp is not None and q < k:
+        temp = temp[:q]
+    return Recording(t[:q], data[:q], channels or tuple(chunked.channels), temp, source=source)
 
 
 def analyze_by_temperature_blocks(chunked: Chunked, *, memory_limit: int, method: str = "auto",
@@ -170,14 +199,7 @@ def analyze_by_temperature_blocks(chunked: Chunked, *, memory_limit: int, method
 
     def analyze_rows(s):
         if budget.in_memory_bytes(s.stop - s.start, len(channels)) <= memory_limit:
-            blocks = list(rows(chunked, s.start, s.stop, src))
-            temp = None
-            if any(b.temp is not None for b in blocks):
-                temp = np.concatenate([np.full(len(b.t), np.nan) if b.temp is None else b.temp for b in blocks])
-            sub = Recording(np.concatenate([b.t for b in blocks]), np.concatenate([b.data for b in blocks]),
-                            blocks[0].channels, temp, source=src)
-            del blocks
-            return analyze(sub, **options)
+            return analyze(_read_rows(chunked, s.start, s.stop, src), **options)
         part = Chunked(src, chunked.format, channels, s.stop - s.start, lambda: rows(chunked, s.start, s.stop, src))
         return analyze_chunked(part, **options)
 
@@ -205,17 +227,13 @@ def _compensated(chunked: Chunked, sec: Seconds, models: dict, source: str) -> C
             tp = np.full(k, np.nan) if b.temp is None else np.asarray(b.temp, dtype=float)
             ok = np.isfinite(tp)
             temp = tp
-            if not ok.all():
-                xp, fp = list(t[ok]), list(tp[ok])
-                before = [q for q in sec.lasts if q[0] < pos]
-                after = [q for q in sec.firsts if q[0] >= pos + k]
-                if before:
-                    xp.insert(0, before[-1][1])
-                    fp.insert(0, before[-1][2])
-                if after:
-                    xp.append(after[0][1])
-                    fp.append(after[0][2])
-                temp = np.interp(t, np.asarray(xp), np.asarray(fp))
+            if sec.any_missing:  # as np.interp over the whole run: every sample's (a repeated time takes its
+                # neighbour's reading there), not only the missing ones
+                before = [q for q in sec.lasts if q[0] < pos][-1:]
+                after = [q for q in sec.firsts if q[0] >= pos + k][:1]
+                xp = np.concatenate([[q[1] for q in before], t[ok], [q[1] for q in after]])
+                fp = np.concatenate([[q[2] for q in before], tp[ok], [q[2] for q in after]])
+                temp = np.interp(t, xp, fp)
             data = np.array(b.data, dtype=float)
             for j, c in enumerate(b.channels):
                 if c in models:

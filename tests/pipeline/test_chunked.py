@@ -418,12 +418,14 @@ def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
 # --------------------------------------------------------------------------- by temperature
 
 
-@pytest.mark.parametrize("bins", ["auto", "4"])
-def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins):
-    """A chamber run (steps and ramps; for bins=4, the ramps' bins) with gaps in its temperature
-    column, as Parquet in small row groups: the thermal document down the in-memory path, in
-    blocks with each segment's rows read into memory (those equal bit for bit but for the
-    compensated run, analysed in blocks), and in blocks throughout (a limit no segment fits)."""
+@pytest.mark.parametrize("bins,repeat", [("auto", False), ("4", False), ("auto", True)])
+def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins, repeat):
+    """A chamber run (steps and ramps; for bins=4, the ramps' bins; times repeated, each with its
+    own reading, where the compensated run's interpolation gives the sample before its
+    neighbour's) with gaps in its temperature column, as Parquet in small row groups: the thermal
+    document down the in-memory path, in blocks with each segment's rows read into memory (those
+    equal bit for bit but for the compensated run, analysed in blocks), and in blocks throughout
+    (a limit no segment fits)."""
     from imunoise.analysis import budget, thermal
     from imunoise.analysis.io import parquet
     from imunoise.analysis.pipeline import analyze_path
@@ -432,11 +434,15 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
     rec = chamber(4, plateau_s=1500.0, ramp_s=600.0, steps=(0.0, 25.0, 50.0, 70.0))
     temp = rec.temp.copy()
     temp[:3] = np.nan  # before the first reading: np.interp holds the first
-    temp[70_000:70_500] = np.nan  # straddling a row group's end (2^16)
-    temp[-2:] = np.nan
-    rec = Recording(rec.t, rec.data, rec.channels, temp, "", {})
+    t = rec.t.copy()
+    if repeat:  # and no other gap: the blocks without one must be interpolated all the same
+        t[100_001:300_000:5000] = t[100_000:299_999:5000]
+    else:
+        temp[70_000:70_500] = np.nan  # straddling a row group's end (2^16)
+        temp[-2:] = np.nan
+    rec = Recording(t, rec.data, rec.channels, temp, "", {})
     path = tmp_path / "chamber.parquet"
-    parquet.write(rec, path, row_group_size=1 << 16)
+    parquet.write(rec, path, row_group_size=1 << (14 if repeat else 16))
     opts = thermal.options_from(bins=bins, min_plateau_s=900.0)
     mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
     fits = int(budget.in_memory_bytes(len(rec), 2) // 2)  # the run does not fit, a segment does
