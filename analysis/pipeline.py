@@ -564,14 +564,17 @@ def _calibrated(chunked, calibration):
 
     c = cal.load(calibration)
 
-    def blocks():
-        for k, b in enumerate(chunked()):
+    def from_row(row):
+        for k, (pos, b) in enumerate(chunked.starting_at(row)):
             with warnings.catch_warnings():
                 if k:  # a note (no temperature column, say) once, not once a block
                     warnings.simplefilter("ignore")
-                yield cal.apply(b, c)
+                yield pos, cal.apply(b, c)
 
-    return Chunked(chunked.path, chunked.format, chunked.channels, chunked.rows, blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(chunked.path, chunked.format, chunked.channels, chunked.rows, blocks, from_row)
 
 
 def _analyze_path(path, format, io, ropts, progress, calibration, options):

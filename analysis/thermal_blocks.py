@@ -137,18 +137,17 @@ def _whole_seconds(t, tp, sec):
 
 
 def rows(chunked: Chunked, start: int, stop: int, source: str) -> Iterator[Recording]:
-    """The blocks of rows ``start:stop`` of the recording (views of the blocks' slices)."""
-    pos = 0
-    it = chunked()
+    """The blocks of rows ``start:stop`` of the recording (views of the blocks' slices), read from
+    the block that holds ``start`` where the format can skip to it (:meth:`Chunked.starting_at`)."""
+    it = chunked.starting_at(start)
     try:
-        for b in it:
+        for pos, b in it:
             k = len(b.t)
             a, e = max(start, pos), min(stop, pos + k)
             if a < e:
                 yield Recording(b.t[a - pos:e - pos], b.data[a - pos:e - pos], b.channels,
                                 None if b.temp is None else b.temp[a - pos:e - pos], source, {})
-            pos += k
-            if pos >= stop:
+            if pos + k >= stop:
                 return
     finally:
         it.close()  # the reader's file, now, not when the generator is collected

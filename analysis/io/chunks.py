@@ -58,9 +58,27 @@ class Chunked:
     channels: tuple
     rows: int
     _blocks: Callable[[], Iterator[Recording]] = field(repr=False)
+    #: ``row -> iterator of (first row, block)`` from the block that holds ``row``, for a format
+    #: that can start there without reading what comes before (Parquet's row groups, ``.npy``)
+    _from: Callable[[int], Iterator[tuple[int, Recording]]] | None = field(default=None, repr=False)
 
     def __call__(self) -> Iterator[Recording]:
         return self._blocks()
+
+    def starting_at(self, row: int) -> Iterator[tuple[int, Recording]]:
+        """``(first row, block)`` pairs, in order, from a block at or before ``row``: the block that
+        holds it where the format can skip to it, else the first (a part of a run, such as a
+        temperature segment, is then read from the file's start)."""
+        if self._from is not None:
+            return self._from(int(row))
+
+        def numbered():
+            pos = 0
+            for b in self():
+                yield pos, b
+                pos += len(b.t)
+
+        return numbered()
 
     def samples(self) -> Callable[[], Iterator[np.ndarray]]:
         """The rate samples alone, (n_i, channels) float64 blocks: the source
@@ -104,15 +122,20 @@ def _parquet(path, opts) -> Chunked:
     # the channels (and the file's checks) from its first row group
     chans = parquet.read(path, _row_groups=groups[:1], **opts).channels
 
-    def blocks():
+    starts = np.cumsum([0] + [md.row_group(g).num_rows for g in groups])
+
+    def from_row(row):
         import os
 
-        for g in groups:  # each block from the file opened here, not one that replaced it since
-            if parquet._identity(os.stat(path)) != ident:
-                raise parquet._changed(path)
-            yield parquet.read(path, _row_groups=[g], **opts)
+        for k in range(max(0, int(np.searchsorted(starts, row, side="right")) - 1), len(groups)):
+            if parquet._identity(os.stat(path)) != ident:  # each block from the file opened here, not
+                raise parquet._changed(path)  # one that replaced it since
+            yield int(starts[k]), parquet.read(path, _row_groups=[groups[k]], **opts)
 
-    return Chunked(str(path), "parquet", tuple(chans), int(md.num_rows), blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(str(path), "parquet", tuple(chans), int(md.num_rows), blocks, from_row)
 
 
 def _npy(path, rows, opts) -> Chunked:
@@ -126,14 +149,17 @@ def _npy(path, rows, opts) -> Chunked:
         check_time(path, np.array(rec.t[first:min(n, a + rows)]), first_sample=first)
         _drop_pages(rec.t)
 
-    def blocks():
-        for a in range(0, n, rows):
+    def from_row(row):
+        for a in range(min(row, n) // rows * rows, n, rows):
             b = min(n, a + rows)
-            yield Recording(np.array(rec.t[a:b]), np.array(rec.data[a:b], dtype=np.float64), rec.channels,
-                            None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
+            yield a, Recording(np.array(rec.t[a:b]), np.array(rec.data[a:b], dtype=np.float64), rec.channels,
+                               None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
             _drop_pages(rec.t)
 
-    return Chunked(str(path), "npy", tuple(rec.channels), n, blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(str(path), "npy", tuple(rec.channels), n, blocks, from_row)
 
 
 def _drop_pages(view) -> None:

@@ -484,3 +484,30 @@ def test_seconds_in_blocks_are_the_seconds_of_the_whole_run():
         assert sec.n == n and sec.t_at(0) == t[0] and sec.t_at(n - 1) == t[-1]
         for i in idx[1:]:
             assert sec.t_at(int(i)) == t[i] and sec.t_at(int(i) - 1) == t[i - 1]
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv"])
+def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
+    """Chunked.starting_at: the blocks from the one that holds the row (Parquet's row groups, .npy's
+    slices; a CSV from its start), numbered with their first rows, the same blocks as a whole read."""
+    from imunoise.analysis import io
+    from imunoise.analysis.io import chunks, parquet
+
+    rec = _base(50_000, 100.0, 3)[0]
+    data = np.random.default_rng(3).normal(size=(50_000, 6))
+    r = Recording(rec, data, SIX, None, "", {})
+    path = tmp_path / f"r.{fmt}"
+    if fmt == "parquet":
+        parquet.write(r, path, row_group_size=7_000)
+    else:
+        io.write(r, path, fmt)
+    c = chunks.open_chunks(path, rows=6_000)
+    whole, pos = [], 0
+    for b in c():
+        whole.append((pos, b))
+        pos += len(b.t)
+    for row in (0, 1, 6_999, 7_000, 12_345, 49_999):
+        got = list(c.starting_at(row))
+        k = 0 if fmt == "csv" else max(i for i, (p0, _) in enumerate(whole) if p0 <= row)
+        assert [p0 for p0, _ in got] == [p0 for p0, _ in whole[k:]]
+        assert all(np.array_equal(a.data, b.data) and np.array_equal(a.t, b.t) for (_, a), (_, b) in zip(got, whole[k:]))
