@@ -91,15 +91,26 @@ def iter_numeric(path, names: list[str], groups: list[Group], *, skip_lines: int
     """:func:`read_numeric` a piece of the file at a time: yields ``key -> ndarray`` per piece
     (each group's columns, 2-D, or 1-D for ``flat`` groups), the pieces :func:`read_numeric`
     parses, so that joined they are its arrays. For reading files larger than memory."""
-    for _a, _b, _start, _size, _bpl, table, fill in _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
+    for _a, arrays in iter_pieces(path, names, groups, skip_lines=skip_lines, delimiter=delimiter,
+                                  piece_bytes=piece_bytes):
+        yield arrays
+
+
+def iter_pieces(path, names: list[str], groups: list[Group], *, skip_lines: int, delimiter: str = ",",
+                piece_bytes: int | None = None, resume: int | None = None):
+    """:func:`iter_numeric` with each piece's first byte: yields ``(byte, arrays)``. ``resume``: a
+    piece's first byte from an earlier read of the same file with the same ``piece_bytes``, to
+    start there (the pieces after it are cut where they were)."""
+    for a, _b, _start, _size, _bpl, table, fill in _pieces(path, names, groups, skip_lines, delimiter, piece_bytes,
+                                                            resume):
         k = table.num_rows
         arrays = {g.key: np.empty((k, len(g.columns)), dtype=g.dtype, order="F") for g in groups}
         fill(table, arrays, 0)
         del table
-        yield {g.key: (arrays[g.key][:, 0] if g.flat else arrays[g.key]) for g in groups}
+        yield a, {g.key: (arrays[g.key][:, 0] if g.flat else arrays[g.key]) for g in groups}
 
 
-def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
+def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None):
     """Parse the file piece by piece: yields (a, b, the data's first byte, the file's size, bytes
     per line of the first piece, the piece's Arrow table, fill(table, dest, pos) copying its columns into the arrays
     ``dest[key]`` from row pos) for the byte ranges [a, b) of whole lines."""
@@ -136,7 +147,7 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes):
                 return
             first_end = _cut(mm, start, piece_bytes, size)
             bpl = (first_end - start) / max(_newlines(mm, start, first_end), 1)
-            a, text = start, None
+            a, text = (start if resume is None else max(start, int(resume))), None
             while a < size:
                 b = _cut(mm, a, piece_bytes, size)
                 # the piece's text copied into one reused buffer, not parsed from a map of the file:

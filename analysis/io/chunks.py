@@ -59,7 +59,8 @@ class Chunked:
     rows: int
     _blocks: Callable[[], Iterator[Recording]] = field(repr=False)
     #: ``row -> iterator of (first row, block)`` from the block that holds ``row``, for a format
-    #: that can start there without reading what comes before (Parquet's row groups, ``.npy``)
+    #: that can start there without reading what comes before (Parquet's row groups, ``.npy``; a
+    #: CSV's pieces once a read from its start has found them)
     _from: Callable[[int], Iterator[tuple[int, Recording]]] | None = field(default=None, repr=False)
 
     def __call__(self) -> Iterator[Recording]:
@@ -68,7 +69,7 @@ class Chunked:
     def starting_at(self, row: int) -> Iterator[tuple[int, Recording]]:
         """``(first row, block)`` pairs, in order, from a block at or before ``row``: the block that
         holds it where the format can skip to it, else the first (a part of a run, such as a
-        temperature segment, is then read from the file's start)."""
+        temperature segment, is then read from the file's start; a run directory does)."""
         if self._from is not None:
             return self._from(int(row))
 
@@ -193,7 +194,7 @@ def _piece_bytes() -> int:
 
 def _csv(path, opts) -> Chunked:
     from imunoise.analysis.io import _common, imucsv
-    from imunoise.analysis.io._fastcsv import iter_numeric
+    from imunoise.analysis.io._fastcsv import iter_pieces
 
     unknown = set(opts) - {"gyro_unit", "accel_unit", "time_unit"}
     if unknown:
@@ -201,30 +202,61 @@ def _csv(path, opts) -> Chunked:
                                "accel_unit, time_unit)")
     p, names, channels, ignored, groups, header_line = imucsv.layout(path)
     rows = None
+    pieces = _Pieces()
 
-    def blocks():
-        line = header_line + 1  # the file line of the next sample
-        last = None
-        for arrays in iter_numeric(p, names, groups, skip_lines=header_line, piece_bytes=_piece_bytes()):
+    def from_row(row):
+        pos, a, (line, last) = pieces.find(row, (header_line + 1, None), _piece_bytes())  # line: of the next sample
+        learn = [] if a is None else None
+        for a, arrays in iter_pieces(p, names, groups, skip_lines=header_line, piece_bytes=_piece_bytes(), resume=a):
             t = arrays["t"]
             if len(t) == 0:
                 continue
+            if learn is not None:
+                learn.append((pos, a, (line, last)))
             # across pieces too: the previous piece's last time before this one's first
             _common.check_time(path, t if last is None else np.r_[last, t], first_line=line if last is None else line - 1)
             last = float(t[-1])
             rec = _common.recording(path, imucsv.NAME, t, arrays["data"], channels, arrays.get("temp"),
                                     ignored_columns=ignored or None)
             line += len(t)
-            yield _common.in_units(path, rec, opts.get("gyro_unit"), opts.get("accel_unit"), opts.get("time_unit"))
+            yield pos, _common.in_units(path, rec, opts.get("gyro_unit"), opts.get("accel_unit"), opts.get("time_unit"))
+            pos += len(t)
+        pieces.learnt(learn, _piece_bytes())
 
-    return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks, from_row)
+
+
+class _Pieces:
+    """Where each piece of a text file read in blocks starts: its first row, its first byte and the
+    reader's state there (the line number, the previous piece's last time), learnt on a read
+    from the start to the end, so that a later read can start at the piece that holds a row."""
+
+    def __init__(self):
+        self.index, self.piece_bytes = None, None  # [(row, byte, state), ...] once learnt, for pieces of this size
+
+    def find(self, row: int, first_state, piece_bytes: int):
+        """``(row, byte, state)`` to start a read that reaches ``row``: the piece holding it, or the
+        file's start (byte None) until the pieces (of this size) are known."""
+        if self.index and row > 0 and piece_bytes == self.piece_bytes:
+            k = int(np.searchsorted([q[0] for q in self.index], row, side="right")) - 1
+            if k > 0:
+                return self.index[k]
+        return 0, None, first_state
+
+    def learnt(self, index, piece_bytes: int) -> None:
+        """The pieces of a read that went from the start to the end (None: it did not)."""
+        if index is not None:
+            self.index, self.piece_bytes = index, piece_bytes
 
 
 def _generic_csv(path, opts) -> Chunked:
     """A generic CSV file in the reader's pieces (module docstring)."""
     from imunoise.analysis import io
     from imunoise.analysis.io import genericcsv
-    from imunoise.analysis.io._fastcsv import iter_numeric
+    from imunoise.analysis.io._fastcsv import iter_pieces
 
     opts = io.check_options(path, "generic-csv", {k: v for k, v in opts.items() if k != "progress"})
     lay = genericcsv.layout(path, **opts)
@@ -232,13 +264,13 @@ def _generic_csv(path, opts) -> Chunked:
     def is_int_fault(e: InputError) -> bool:
         return lay.time_int and "not an integer" in e.problem and e.column == lay.time_col
 
-    def pieces():
-        return iter_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
-                            piece_bytes=_piece_bytes())
+    def pieces(resume=None):
+        return iter_pieces(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
+                           piece_bytes=_piece_bytes(), resume=resume)
 
     def head():  # the first rows the unit is inferred from, or None for an empty file
         got, rows = [], 0
-        for arrays in pieces():
+        for _a, arrays in pieces():
             k = arrays["data"].shape[0]
             if k:
                 got.append(arrays["t"] if lay.time_col else np.empty(0))
@@ -259,13 +291,17 @@ def _generic_csv(path, opts) -> Chunked:
     base = genericcsv.time_base(path, lay, traw if lay.time_col else None)
     del traw
 
-    def blocks():
-        pos, last = 0, None
-        it = pieces()
+    index = _Pieces()
+
+    def from_row(row):
+        pos, a, last = index.find(row, None, _piece_bytes())
+        learn = [] if a is None else None
+        it = pieces(a)
         while True:
             try:
-                arrays = next(it)
+                a, arrays = next(it)
             except StopIteration:
+                index.learnt(learn, _piece_bytes())
                 return
             except InputError as e:
                 if is_int_fault(e):
@@ -274,13 +310,18 @@ def _generic_csv(path, opts) -> Chunked:
             k = arrays["data"].shape[0]
             if k == 0:
                 continue
+            if learn is not None:
+                learn.append((pos, a, last))
             rec = genericcsv.block(path, lay, base, arrays, pos, last_t=last)
             if lay.time_col:
                 last = arrays["t"][-1]
+            yield pos, rec
             pos += k
-            yield rec
 
-    return Chunked(str(path), "generic-csv", tuple(lay.channels), -1, blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(str(path), "generic-csv", tuple(lay.channels), -1, blocks, from_row)
 
 
 def _as_float_fault(path, lay, e: InputError) -> InputError:

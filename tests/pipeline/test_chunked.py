@@ -418,8 +418,9 @@ def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
 # --------------------------------------------------------------------------- by temperature
 
 
-@pytest.mark.parametrize("bins,repeat", [("auto", False), ("4", False), ("auto", True)])
-def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins, repeat):
+@pytest.mark.parametrize("bins,repeat,fmt", [("auto", False, "parquet"), ("4", False, "parquet"),
+                                             ("auto", True, "parquet"), ("auto", False, "csv")])
+def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins, repeat, fmt):
     """A chamber run (steps and ramps; for bins=4, the ramps' bins; times repeated, each with its
     own reading, where the compensated run's interpolation gives the sample before its
     neighbour's) with gaps in its temperature column, as Parquet in small row groups: the thermal
@@ -441,13 +442,24 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
         temp[70_000:70_500] = np.nan  # straddling a row group's end (2^16)
         temp[-2:] = np.nan
     rec = Recording(t, rec.data, rec.channels, temp, "", {})
-    path = tmp_path / "chamber.parquet"
-    parquet.write(rec, path, row_group_size=1 << (14 if repeat else 16))
+    path = tmp_path / f"chamber.{fmt}"
+    if fmt == "csv":  # in pieces of 1 MiB of text: segments start at their pieces
+        from imunoise.analysis import io
+        import imunoise.analysis.io._fastcsv as fc
+
+        io.write(rec, path, "csv")
+        old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 20
+    else:
+        parquet.write(rec, path, row_group_size=1 << (14 if repeat else 16))
     opts = thermal.options_from(bins=bins, min_plateau_s=900.0)
-    mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
-    fits = int(budget.in_memory_bytes(len(rec), 2) // 2)  # the run does not fit, a segment does
-    part = analyze_path(str(path), by_temperature=opts, memory_limit=fits)
-    blk = analyze_path(str(path), by_temperature=opts, memory_limit=1)
+    try:
+        mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
+        fits = int(budget.in_memory_bytes(len(rec), 2) // 2)  # the run does not fit, a segment does
+        part = analyze_path(str(path), by_temperature=opts, memory_limit=fits)
+        blk = analyze_path(str(path), by_temperature=opts, memory_limit=1)
+    finally:
+        if fmt == "csv":
+            fc.PIECE_BYTES = old
     assert mem["schema"] == "imunoise.thermal/1" and len(mem["segments"]) >= 3
     assert mem["engine"]["path"] == "in_memory" and part["engine"]["path"] == blk["engine"]["path"] == "chunked"
     a, b = _strip(mem), _strip(part)
@@ -486,28 +498,42 @@ def test_seconds_in_blocks_are_the_seconds_of_the_whole_run():
             assert sec.t_at(int(i)) == t[i] and sec.t_at(int(i) - 1) == t[i - 1]
 
 
-@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv"])
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv", "generic-csv"])
 def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
     """Chunked.starting_at: the blocks from the one that holds the row (Parquet's row groups, .npy's
-    slices; a CSV from its start), numbered with their first rows, the same blocks as a whole read."""
+    slices, a CSV's pieces once a read from its start has found them), numbered with their first
+    rows: the same blocks as a whole read."""
     from imunoise.analysis import io
-    from imunoise.analysis.io import chunks, parquet
+    from imunoise.analysis.io import chunks, genericcsv, parquet
+    import imunoise.analysis.io._fastcsv as fc
 
-    rec = _base(50_000, 100.0, 3)[0]
+    t = _base(50_000, 100.0, 3)[0]
     data = np.random.default_rng(3).normal(size=(50_000, 6))
-    r = Recording(rec, data, SIX, None, "", {})
-    path = tmp_path / f"r.{fmt}"
+    r = Recording(t, data, SIX, None, "", {})
+    path = tmp_path / ("r.csv" if fmt == "generic-csv" else f"r.{fmt}")
     if fmt == "parquet":
         parquet.write(r, path, row_group_size=7_000)
+    elif fmt == "generic-csv":
+        genericcsv.write(r, path, time_unit="ms")
     else:
         io.write(r, path, fmt)
-    c = chunks.open_chunks(path, rows=6_000)
-    whole, pos = [], 0
-    for b in c():
-        whole.append((pos, b))
-        pos += len(b.t)
-    for row in (0, 1, 6_999, 7_000, 12_345, 49_999):
-        got = list(c.starting_at(row))
-        k = 0 if fmt == "csv" else max(i for i, (p0, _) in enumerate(whole) if p0 <= row)
-        assert [p0 for p0, _ in got] == [p0 for p0, _ in whole[k:]]
-        assert all(np.array_equal(a.data, b.data) and np.array_equal(a.t, b.t) for (_, a), (_, b) in zip(got, whole[k:]))
+    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 18  # several pieces of text
+    try:
+        c = chunks.open_chunks(path, rows=6_000)
+        first = list(c.starting_at(30_000))  # before any whole read: a CSV starts at its first piece
+        whole, pos = [], 0
+        for b in c():
+            whole.append((pos, b))
+            pos += len(b.t)
+        assert len(whole) > 4
+        if fmt.endswith("csv"):
+            assert [p0 for p0, _ in first] == [p0 for p0, _ in whole]
+        for row in (0, 1, 6_999, 7_000, 12_345, 49_999):
+            got = list(c.starting_at(row))
+            k = max(i for i, (p0, _) in enumerate(whole) if p0 <= row)
+            assert [p0 for p0, _ in got] == [p0 for p0, _ in whole[k:]]
+            assert all(np.array_equal(a.data, b.data) and np.array_equal(a.t, b.t)
+                       for (_, a), (_, b) in zip(got, whole[k:]))
+            assert all(a.meta == b.meta for (_, a), (_, b) in zip(got, whole[k:]))
+    finally:
+        fc.PIECE_BYTES = old
