@@ -366,7 +366,7 @@ def _rundir(path, opts) -> Chunked:
     man = rundir.read_manifest(run)
     files = rundir.data_files(run)
     found, skipped = rundir.footers(files)
-    usable, rows, last_max = [], 0, -np.inf
+    usable, rows, last_max, starts = [], 0, -np.inf, []
     for f, md, have in found:  # the times' ranges: the row groups follow each other
         ti = md.schema.to_arrow_schema().names.index("t")
         for g in range(md.num_row_groups):
@@ -378,6 +378,7 @@ def _rundir(path, opts) -> Chunked:
                                        "sorts such a run, which needs all of it in memory")
             last_max = st.max
         usable.append((f, "temp" in have))
+        starts.append(rows)  # the file's first row in the run
         rows += md.num_rows
     if not usable:
         raise InputError(run, "no samples recorded yet" if not skipped else
@@ -389,17 +390,19 @@ def _rundir(path, opts) -> Chunked:
                  "data_files": len(files)})
     batch = 1 << 18
 
-    def batches(columns):
-        for f, has_temp in usable:
+    def batches(columns, first_file=0):
+        for fi in range(first_file, len(usable)):
+            f, has_temp = usable[fi]
             cols = [c for c in columns if c != "temp" or has_temp]
             pf = pq.ParquetFile(f)
             for b in pf.iter_batches(batch_size=batch, columns=cols):
-                yield {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
+                yield fi, {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
 
     # the temperature alone first: each block's nearest finite readings before and after it, so
     # that its gaps are interpolated as np.interp over the whole run interpolates them
     firsts, lasts, pos, last_t = [], [], 0, -np.inf
-    for b in batches(("t", "temp")):
+    file_last = [None] * len(usable)  # the last time up to and including each file (a read may start after it)
+    for fi, b in batches(("t", "temp")):
         t = np.asarray(b["t"], dtype=np.float64)
         if len(t) and (not t[0] > last_t or not np.all(np.diff(t) > 0)):
             # the reader sorts such a run (a time repeated, or out of order) and drops rows
@@ -407,6 +410,7 @@ def _rundir(path, opts) -> Chunked:
             raise InputError(path, "the run's times do not increase throughout (a time repeated or a data file out "
                                    "of order): the reader sorts such a run, which needs all of it in memory")
         last_t = float(t[-1]) if len(t) else last_t
+        file_last[fi] = last_t
         tp = b.get("temp")
         k = len(t)
         if tp is not None:
@@ -416,11 +420,15 @@ def _rundir(path, opts) -> Chunked:
                 lasts.append((pos + int(ok[-1]), float(tp[ok[-1]])))
         pos += k
     any_temp = bool(firsts)
+    for fi in range(1, len(usable)):  # a file without rows: the last time before it
+        if file_last[fi] is None:
+            file_last[fi] = file_last[fi - 1]
 
-    def blocks():
-        pos = 0
-        last_t = None
-        for b in batches(("t", *CHANNELS, "temp")):
+    def from_row(row):
+        fk = max(0, int(np.searchsorted(starts, row, side="right")) - 1)  # the file that holds the row
+        pos = starts[fk]
+        last_t = file_last[fk - 1] if fk > 0 and file_last[fk - 1] not in (None, -np.inf) else None
+        for _fi, b in batches(("t", *CHANNELS, "temp"), first_file=fk):
             t = np.asarray(b["t"], dtype=np.float64)
             k = len(t)
             if k == 0:
@@ -452,10 +460,13 @@ def _rundir(path, opts) -> Chunked:
             from imunoise.analysis.io._common import check_time
 
             check_time(run, t)
+            yield pos, Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
             pos += k
-            yield Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
 
-    return Chunked(str(path), "rundir", tuple(CHANNELS), int(rows), blocks)
+    def blocks():
+        return (b for _, b in from_row(0))
+
+    return Chunked(str(path), "rundir", tuple(CHANNELS), int(rows), blocks, from_row)
 
 
 def size_of(path, format: str) -> tuple[int, int]:

@@ -344,9 +344,10 @@ def test_a_generic_csv_whose_integer_times_turn_decimal_is_refused_in_blocks_wit
         assert str(blocks.value) == str(whole.value) and said in str(whole.value)
 
 
-def _run_dir(root, rec, files: int, *, overlap=False):
+def _run_dir(root, rec, files: int, *, overlap=False, temp=None):
     """A run directory as the recorder leaves it: the manifest and ``files`` data files in
-    order, the temperature reported now and then (NaN between), as the acquisition writes it."""
+    order, the temperature reported now and then (NaN between), as the acquisition writes it
+    (or ``temp``, and six channels from those of ``rec``)."""
     import json
 
     import pyarrow as pa
@@ -359,15 +360,18 @@ def _run_dir(root, rec, files: int, *, overlap=False):
     (run / "manifest.json").write_text(json.dumps({"schema": "imunoise.run/1", "device": {"name": "sim"},
                                                    "run_id": "r1", "counters": {"frames_ok": len(rec)}}))
     n = len(rec)
-    temp = np.full(n, np.nan)
-    temp[::997] = 25.0 + 0.01 * np.arange(len(temp[::997]))  # a reading now and then
-    temp[: n // 7] = np.nan  # none at first
+    if temp is None:
+        temp = np.full(n, np.nan)
+        temp[::997] = 25.0 + 0.01 * np.arange(len(temp[::997]))  # a reading now and then
+        temp[: n // 7] = np.nan  # none at first
+    data = rec.data if rec.data.shape[1] == 6 else np.column_stack([rec.data[:, j % rec.data.shape[1]]
+                                                                   for j in range(6)])
     edges = np.linspace(0, n, files + 1).astype(int)
     for k in range(files):
         a, b = edges[k], edges[k + 1]
         if overlap and k == files - 1:
             a -= 10
-        cols = {"t": rec.t[a:b] - rec.t[0], **{c: rec.data[a:b, j] for j, c in enumerate(SIX)}, "temp": temp[a:b],
+        cols = {"t": rec.t[a:b] - rec.t[0], **{c: data[a:b, j] for j, c in enumerate(SIX)}, "temp": temp[a:b],
                 "segment": np.zeros(b - a, dtype=np.int32)}
         pq.write_table(pa.table(cols), run / "data" / chunk_name(10 * k, 10 * k + 9), row_group_size=50_000)
     return run
@@ -419,7 +423,8 @@ def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
 
 
 @pytest.mark.parametrize("bins,repeat,fmt", [("auto", False, "parquet"), ("4", False, "parquet"),
-                                             ("auto", True, "parquet"), ("auto", False, "csv")])
+                                             ("auto", True, "parquet"), ("auto", False, "csv"),
+                                             ("auto", False, "rundir")])
 def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins, repeat, fmt):
     """A chamber run (steps and ramps; for bins=4, the ramps' bins; times repeated, each with its
     own reading, where the compensated run's interpolation gives the sample before its
@@ -443,7 +448,9 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
         temp[-2:] = np.nan
     rec = Recording(t, rec.data, rec.channels, temp, "", {})
     path = tmp_path / f"chamber.{fmt}"
-    if fmt == "csv":  # in pieces of 1 MiB of text: segments start at their pieces
+    if fmt == "rundir":  # what imunoise acquire leaves, in five data files
+        path = _run_dir(tmp_path, rec, 5, temp=temp)
+    elif fmt == "csv":  # in pieces of 1 MiB of text: segments start at their pieces
         from imunoise.analysis import io
         import imunoise.analysis.io._fastcsv as fc
 
@@ -454,7 +461,8 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
     opts = thermal.options_from(bins=bins, min_plateau_s=900.0)
     try:
         mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
-        fits = int(budget.in_memory_bytes(len(rec), 2) // 2)  # the run does not fit, a segment does
+        fits = int(budget.in_memory_bytes(len(rec), 6 if fmt == "rundir" else 2) // 2)  # the run does not fit,
+        # a segment does
         part = analyze_path(str(path), by_temperature=opts, memory_limit=fits)
         blk = analyze_path(str(path), by_temperature=opts, memory_limit=1)
     finally:
@@ -498,7 +506,7 @@ def test_seconds_in_blocks_are_the_seconds_of_the_whole_run():
             assert sec.t_at(int(i)) == t[i] and sec.t_at(int(i) - 1) == t[i - 1]
 
 
-@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv", "generic-csv"])
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv", "generic-csv", "rundir"])
 def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
     """Chunked.starting_at: the blocks from the one that holds the row (Parquet's row groups, .npy's
     slices, a CSV's pieces once a read from its start has found them), numbered with their first
@@ -513,6 +521,8 @@ def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
     path = tmp_path / ("r.csv" if fmt == "generic-csv" else f"r.{fmt}")
     if fmt == "parquet":
         parquet.write(r, path, row_group_size=7_000)
+    elif fmt == "rundir":
+        path = _run_dir(tmp_path, r, 7)
     elif fmt == "generic-csv":
         genericcsv.write(r, path, time_unit="ms")
     else:
@@ -534,6 +544,8 @@ def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
             assert [p0 for p0, _ in got] == [p0 for p0, _ in whole[k:]]
             assert all(np.array_equal(a.data, b.data) and np.array_equal(a.t, b.t)
                        for (_, a), (_, b) in zip(got, whole[k:]))
+            assert all(np.array_equal(a.temp, b.temp, equal_nan=True) for (_, a), (_, b) in zip(got, whole[k:])
+                       if a.temp is not None or b.temp is not None)
             assert all(a.meta == b.meta for (_, a), (_, b) in zip(got, whole[k:]))
     finally:
         fc.PIECE_BYTES = old
