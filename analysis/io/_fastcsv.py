@@ -102,7 +102,7 @@ def iter_pieces(path, names: list[str], groups: list[Group], *, skip_lines: int,
     piece's first byte from an earlier read of the same file with the same ``piece_bytes``, to
     start there (the pieces after it are cut where they were)."""
     for a, _b, _start, _size, _bpl, table, fill in _pieces(path, names, groups, skip_lines, delimiter, piece_bytes,
-                                                            resume):
+                                                            resume, bounded=True):
         k = table.num_rows
         arrays = {g.key: np.empty((k, len(g.columns)), dtype=g.dtype, order="F") for g in groups}
         fill(table, arrays, 0)
@@ -110,10 +110,17 @@ def iter_pieces(path, names: list[str], groups: list[Group], *, skip_lines: int,
         yield a, {g.key: (arrays[g.key][:, 0] if g.flat else arrays[g.key]) for g in groups}
 
 
-def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None):
+def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None, bounded=False):
     """Parse the file piece by piece: yields (a, b, the data's first byte, the file's size, bytes
     per line of the first piece, the piece's Arrow table, fill(table, dest, pos) copying its columns into the arrays
-    ``dest[key]`` from row pos) for the byte ranges [a, b) of whole lines."""
+    ``dest[key]`` from row pos) for the byte ranges [a, b) of whole lines.
+
+    ``bounded`` (a file read in blocks, :func:`iter_pieces`): each piece's text is copied into one
+    reused buffer instead of parsed from Arrow's map of the file, and the pages of this module's
+    own map are dropped after each piece. Why: a mapped page counts in the process's resident
+    memory once read, so a whole multi-gigabyte file would (issue #23: memory flat whatever the
+    length). A whole-file read, whose result is in memory anyway, parses from the map: the copy
+    cost it 0.35 s of a 12 h, 200 Hz analysis (1.92 -> 2.28 s, 12 alternating pairs)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
@@ -136,6 +143,7 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None
         if size == 0:
             return
         mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+        amm = None
         try:
             start = 0
             for _ in range(skip_lines):
@@ -148,15 +156,19 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None
             first_end = _cut(mm, start, piece_bytes, size)
             bpl = (first_end - start) / max(_newlines(mm, start, first_end), 1)
             a, text = (start if resume is None else max(start, int(resume))), None
+            amm = None if bounded else pa.memory_map(str(path), "r")
             while a < size:
                 b = _cut(mm, a, piece_bytes, size)
-                # the piece's text copied into one reused buffer, not parsed from a map of the file:
-                # a mapped page counts in the process's resident memory once read, so a whole
-                # multi-gigabyte file would (issue #23: memory flat whatever the length)
-                if text is None or len(text) < b - a:
-                    text = np.empty(b - a, dtype=np.uint8)
-                _pread(f.fileno(), text[:b - a], a)
-                table, err = _parse(pa.py_buffer(text[:b - a]), read_opts, parse_opts, conv_opts, pool)
+                if bounded:  # (the docstring says why)
+                    if text is None or len(text) < b - a:
+                        text = np.empty(b - a, dtype=np.uint8)
+                    _pread(f.fileno(), text[:b - a], a)
+                    buf = pa.py_buffer(text[:b - a])
+                else:
+                    amm.seek(a)
+                    buf = amm.read_buffer(b - a)  # zero-copy, a slice of Arrow's map
+                table, err = _parse(buf, read_opts, parse_opts, conv_opts, pool)
+                del buf
                 if err is not None:
                     raise _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) from None
 
@@ -176,10 +188,13 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None
 
                 yield a, b, start, size, bpl, table, fill
                 del table  # before the next piece is parsed: one piece's table alive at a time
-                _release(mm)
+                if bounded:
+                    _release(mm)
                 a = b
         finally:
             mm.close()
+            if amm is not None:
+                amm.close()
 
 
 def _pread(fd: int, dest: np.ndarray, offset: int) -> None:
