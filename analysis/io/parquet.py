@@ -197,9 +197,7 @@ def _arrow_file(path, p, ident=None):
 
     try:
         pf = pq.ParquetFile(p, memory_map=True)
-    except (pa.ArrowException, OSError) as e:
-        raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
-    except (UnicodeDecodeError, ValueError) as e:  # a column name that is not UTF-8, say
+    except (pa.ArrowException, OSError, ValueError) as e:  # ValueError: a column name that is not UTF-8, say
         raise InputError(path, f"unreadable Parquet file: {' '.join(str(e).split())[:150]}") from None
     try:
         same = ident is None or _identity(os.stat(p)) == ident
