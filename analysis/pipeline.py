@@ -571,10 +571,7 @@ def _calibrated(chunked, calibration):
                     warnings.simplefilter("ignore")
                 yield pos, cal.apply(b, c)
 
-    def blocks():
-        return (b for _, b in from_row(0))
-
-    return Chunked(chunked.path, chunked.format, chunked.channels, chunked.rows, blocks, from_row)
+    return Chunked.numbered(chunked.path, chunked.format, chunked.channels, chunked.rows, from_row)
 
 
 def _analyze_path(path, format, io, ropts, progress, calibration, options):

@@ -68,13 +68,18 @@ class Segmentation:
 def _per_second(t: np.ndarray, temp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean temperature of each whole second of the run (NaN samples left out; empty seconds
     dropped): (second start times, temperatures, index of each second's first sample)."""
-    sec = np.floor(t - t[0]).astype(np.int64)
-    first = np.flatnonzero(np.r_[True, np.diff(sec) != 0])
-    ok = np.isfinite(temp)
-    sums = np.add.reduceat(np.where(ok, temp, 0.0), first)
-    counts = np.add.reduceat(ok.astype(np.int64), first)
+    first, sums, counts = second_sums(temp, np.floor(t - t[0]).astype(np.int64))
     keep = counts > 0
     return t[first][keep], sums[keep] / counts[keep], first[keep]
+
+
+def second_sums(temp: np.ndarray, sec: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(first row, sum, count)`` of the finite temperatures of each run of equal ``sec`` (the
+    whole seconds since the run's start): each second's values summed in order, so that a second
+    read whole from any block gives the same mean (:mod:`imunoise.analysis.thermal_blocks`)."""
+    first = np.flatnonzero(np.r_[True, np.diff(sec) != 0])
+    ok = np.isfinite(temp)
+    return first, np.add.reduceat(np.where(ok, temp, 0.0), first), np.add.reduceat(ok.astype(np.int64), first)
 
 
 def _plateaus(ts, T, idx, n_samples, tolerance_c, min_duration_s, settle_s) -> list[Segment]:
@@ -542,12 +547,18 @@ def _compensated(recording: Recording, models: dict, degree: int, options: dict)
     ok = np.isfinite(temp)
     if not ok.all():  # a sample without a temperature takes its neighbours' (linear in time)
         temp = np.interp(recording.t, recording.t[ok], temp[ok])
-    data = recording.data.copy()
-    for k, c in enumerate(recording.channels):
-        if c in models:
-            data[:, k] -= np.polyval(models[c][::-1], temp)
+    data = subtract_bias(recording.data.copy(), recording.channels, models, temp)
     doc = analyze(Recording(recording.t, data, recording.channels, recording.temp, source=recording.source), **options)
     return compensated_entry(doc, degree)
+
+
+def subtract_bias(data: np.ndarray, channels, models: dict, temp: np.ndarray) -> np.ndarray:
+    """``data`` (samples x channels, changed in place and returned) less each modelled channel's
+    bias polynomial (coefficients lowest first) at each sample's temperature ``temp``."""
+    for k, c in enumerate(channels):
+        if c in models:
+            data[:, k] -= np.polyval(models[c][::-1], temp)
+    return data
 
 
 def compensated_entry(doc: dict, degree: int) -> dict:

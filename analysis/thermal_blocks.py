@@ -65,6 +65,8 @@ class Seconds:
 
 def seconds(chunked: Chunked, source: str) -> Seconds:
     """Step 1 of the module docstring: one read of the recording."""
+    from imunoise.analysis.thermal import second_sums
+
     t0 = None
     carry_t = carry_tp = None  # the rows of a second that may go on in the next block
     carry_pos = 0  # the sample number of the carried rows' first
@@ -81,13 +83,13 @@ def seconds(chunked: Chunked, source: str) -> Seconds:
         cut = len(t) if final else int(np.searchsorted(sec, sec[-1], side="left"))
         if cut == 0:
             return t, tp
-        ts_, T_, first = _whole_seconds(t[:cut], tp[:cut], sec[:cut])
+        first, sums, counts = second_sums(tp[:cut], sec[:cut])
         before = np.empty(len(first))
         before[0] = prev_last
         before[1:] = t[first[1:] - 1]
-        ok = T_[1] > 0
-        parts["ts"].append(ts_[ok])
-        parts["T"].append(T_[0][ok] / T_[1][ok])
+        ok = counts > 0  # as thermal._per_second keeps them
+        parts["ts"].append(t[first][ok])
+        parts["T"].append(sums[ok] / counts[ok])
         parts["idx"].append(first[ok] + first_sample)
         parts["before"].append(before[ok])
         prev_last = float(t[cut - 1])
@@ -124,16 +126,6 @@ def seconds(chunked: Chunked, source: str) -> Seconds:
     cat = {k: np.concatenate(v) if v else np.empty(0) for k, v in parts.items()}
     return Seconds(cat["ts"], cat["T"], cat["idx"].astype(np.int64), cat["before"], pos, t0, t_last, firsts, lasts,
                    any_missing)
-
-
-def _whole_seconds(t, tp, sec):
-    """As :func:`imunoise.analysis.thermal._per_second` (the same sums: each second's values in
-    order), before the empty seconds are dropped: (first times, (sums, counts), first rows)."""
-    first = np.flatnonzero(np.r_[True, np.diff(sec) != 0])
-    ok = np.isfinite(tp)
-    sums = np.add.reduceat(np.where(ok, tp, 0.0), first)
-    counts = np.add.reduceat(ok.astype(np.int64), first)
-    return t[first], (sums, counts), first
 
 
 def rows(chunked: Chunked, start: int, stop: int, source: str) -> Iterator[Recording]:
@@ -215,6 +207,8 @@ def _compensated(chunked: Chunked, sec: Seconds, models: dict, source: str) -> C
     """The recording with each channel's bias polynomial subtracted at each sample's temperature
     (missing ones interpolated in time between the run's finite neighbours), block by block: what
     :func:`imunoise.analysis.thermal._compensated` does to the whole."""
+    from imunoise.analysis.io.chunks import interp_across
+    from imunoise.analysis.thermal import subtract_bias
 
     def blocks():
         pos = 0
@@ -228,15 +222,9 @@ def _compensated(chunked: Chunked, sec: Seconds, models: dict, source: str) -> C
             temp = tp
             if sec.any_missing:  # as np.interp over the whole run: every sample's (a repeated time takes its
                 # neighbour's reading there), not only the missing ones
-                before = [q for q in sec.lasts if q[0] < pos][-1:]
-                after = [q for q in sec.firsts if q[0] >= pos + k][:1]
-                xp = np.concatenate([[q[1] for q in before], t[ok], [q[1] for q in after]])
-                fp = np.concatenate([[q[2] for q in before], tp[ok], [q[2] for q in after]])
-                temp = np.interp(t, xp, fp)
-            data = np.array(b.data, dtype=float)
-            for j, c in enumerate(b.channels):
-                if c in models:
-                    data[:, j] -= np.polyval(models[c][::-1], temp)
+                temp = interp_across(t, tp, ok, [q[1:] for q in sec.lasts if q[0] < pos][-1:],
+                                     [q[1:] for q in sec.firsts if q[0] >= pos + k][:1])
+            data = subtract_bias(np.array(b.data, dtype=float), b.channels, models, temp)
             pos += k
             yield Recording(b.t, data, b.channels, b.temp, source, {})
 

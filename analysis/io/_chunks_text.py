@@ -31,7 +31,6 @@ def csv(path, opts) -> Chunked:
         raise InputError(path, f"unknown reader option(s) {', '.join(sorted(unknown))} (imunoise CSV takes gyro_unit, "
                                "accel_unit, time_unit)")
     p, names, channels, ignored, groups, header_line = imucsv.layout(path)
-    rows = None
     pieces = _Pieces()
 
     def from_row(row):
@@ -53,10 +52,7 @@ def csv(path, opts) -> Chunked:
             pos += len(t)
         pieces.learnt(learn, _piece_bytes())
 
-    def blocks():
-        return (b for _, b in from_row(0))
-
-    return Chunked(str(path), "csv", tuple(channels), -1 if rows is None else rows, blocks, from_row)
+    return Chunked.numbered(str(path), "csv", tuple(channels), -1, from_row)  # rows unknown before a read
 
 
 class _Pieces:
@@ -148,10 +144,7 @@ def generic_csv(path, opts) -> Chunked:
             yield pos, rec
             pos += k
 
-    def blocks():
-        return (b for _, b in from_row(0))
-
-    return Chunked(str(path), "generic-csv", tuple(lay.channels), -1, blocks, from_row)
+    return Chunked.numbered(str(path), "generic-csv", tuple(lay.channels), -1, from_row)
 
 
 def _as_float_fault(path, lay, e: InputError) -> InputError:

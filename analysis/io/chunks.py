@@ -63,6 +63,13 @@ class Chunked:
     #: CSV's pieces once a read from its start has found them)
     _from: Callable[[int], Iterator[tuple[int, Recording]]] | None = field(default=None, repr=False)
 
+    @classmethod
+    def numbered(cls, path, format: str, channels, rows: int,
+                 from_row: Callable[[int], Iterator[tuple[int, Recording]]]) -> "Chunked":
+        """A recording whose blocks are ``from_row(0)``'s: a reader that can start at any block gives
+        that alone (see ``_from``)."""
+        return cls(path, format, channels, rows, lambda: (b for _, b in from_row(0)), from_row)
+
     def __call__(self) -> Iterator[Recording]:
         return self._blocks()
 
@@ -133,10 +140,7 @@ def _parquet(path, opts) -> Chunked:
                 raise parquet._changed(path)  # one that replaced it since
             yield int(starts[k]), parquet.read(path, _row_groups=[groups[k]], **opts)
 
-    def blocks():
-        return (b for _, b in from_row(0))
-
-    return Chunked(str(path), "parquet", tuple(chans), int(md.num_rows), blocks, from_row)
+    return Chunked.numbered(str(path), "parquet", tuple(chans), int(md.num_rows), from_row)
 
 
 def _npy(path, rows, opts) -> Chunked:
@@ -157,10 +161,16 @@ def _npy(path, rows, opts) -> Chunked:
                                None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
             _drop_pages(rec.t)
 
-    def blocks():
-        return (b for _, b in from_row(0))
+    return Chunked.numbered(str(path), "npy", tuple(rec.channels), n, from_row)
 
-    return Chunked(str(path), "npy", tuple(rec.channels), n, blocks, from_row)
+
+def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -> np.ndarray:
+    """``np.interp`` of a block's values ``v`` at ``x`` from its own finite ones (``ok``) and the
+    nearest finite ones outside the block, ``before`` and ``after`` (``[(x, value)]`` or ``[]``):
+    what ``np.interp`` over the whole recording gives for the block's samples."""
+    xp = np.concatenate([[q[0] for q in before], x[ok], [q[0] for q in after]])
+    fp = np.concatenate([[q[1] for q in before], v[ok], [q[1] for q in after]])
+    return np.interp(x, xp, fp)
 
 
 def _drop_pages(view) -> None:
@@ -281,17 +291,8 @@ def _rundir(path, opts) -> Chunked:
                 tp = np.asarray(b["temp"], dtype=np.float64) if "temp" in b else np.full(k, np.nan)
                 ok = np.isfinite(tp)
                 if not ok.all():
-                    idx = np.arange(pos, pos + k)
-                    xp, fp = list(idx[ok]), list(tp[ok])
-                    before = [p for p in lasts if p[0] < pos]
-                    after = [p for p in firsts if p[0] >= pos + k]
-                    if before:
-                        xp.insert(0, before[-1][0])
-                        fp.insert(0, before[-1][1])
-                    if after:
-                        xp.append(after[0][0])
-                        fp.append(after[0][1])
-                    tp = np.interp(idx, np.asarray(xp, dtype=np.int64), np.asarray(fp))
+                    tp = interp_across(np.arange(pos, pos + k), tp, ok, [p for p in lasts if p[0] < pos][-1:],
+                                       [p for p in firsts if p[0] >= pos + k][:1])
                 temp = tp
             from imunoise.analysis.io._common import check_time
 
@@ -299,10 +300,7 @@ def _rundir(path, opts) -> Chunked:
             yield pos, Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
             pos += k
 
-    def blocks():
-        return (b for _, b in from_row(0))
-
-    return Chunked(str(path), "rundir", tuple(CHANNELS), int(rows), blocks, from_row)
+    return Chunked.numbered(str(path), "rundir", tuple(CHANNELS), int(rows), from_row)
 
 
 def size_of(path, format: str) -> tuple[int, int]:
