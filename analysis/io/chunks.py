@@ -122,13 +122,24 @@ def open_chunks(path, format: str | None = None, *, rows: int | None = None, **r
 def _parquet(path, opts) -> Chunked:
     from imunoise.analysis.io import parquet
 
-    _p, pf, ident = parquet.open_file(path)
+    from imunoise.analysis.io._parquet_meta import Footer
+
+    opened = parquet.open_file(path)
+    _p, pf, ident = opened
     md = pf.metadata
+    if not isinstance(pf, Footer):  # pyarrow's file maps what it reads: one per block, as the reader opens it
+        opened = None
     groups = [g for g in range(md.num_row_groups) if md.row_group(g).num_rows]
     if not groups:
         raise InputError(path, "no samples (0 rows)")
-    # the channels (and the file's checks) from its first row group
-    chans = parquet.read(path, _row_groups=groups[:1], **opts).channels
+
+    def read_group(g):
+        rec = parquet.read(path, _row_groups=[g], _opened=opened, **opts)
+        if opened is not None:  # the footer is shared, not pyarrow's map of the file (its pages
+            pf._arrow = None  # would stay resident from block to block)
+        return rec
+
+    chans = read_group(groups[0]).channels  # the channels (and the file's checks) from its first row group
 
     starts = np.cumsum([0] + [md.row_group(g).num_rows for g in groups])
 
@@ -138,7 +149,7 @@ def _parquet(path, opts) -> Chunked:
         for k in range(max(0, int(np.searchsorted(starts, row, side="right")) - 1), len(groups)):
             if parquet._identity(os.stat(path)) != ident:  # each block from the file opened here, not
                 raise parquet._changed(path)  # one that replaced it since
-            yield int(starts[k]), parquet.read(path, _row_groups=[groups[k]], **opts)
+            yield int(starts[k]), read_group(groups[k])
 
     return Chunked.numbered(str(path), "parquet", tuple(chans), int(md.num_rows), from_row)
 

@@ -47,10 +47,13 @@ def sniff(path) -> bool:
 
 
 def read(path, *, gyro_unit: str | None = None, accel_unit: str | None = None, time_unit: str | None = None,
-         _row_groups=None, **_) -> Recording:
+         _row_groups=None, _opened=None, **_) -> Recording:
     """Read a Parquet recording; ``gyro_unit`` / ``accel_unit`` / ``time_unit`` (``deg/s``, ``g``,
-    ``ms``, ...) when its samples or times are not SI (converted in place, keeping the layout)."""
-    p, pf, ident = open_file(path)
+    ``ms``, ...) when its samples or times are not SI (converted in place, keeping the layout).
+    ``_opened``: what :func:`open_file` gave for this path, for a reader of one row group after
+    another (:mod:`imunoise.analysis.io.chunks`), whose footer is then parsed once, not per group
+    (14 ms for 83 row groups: a second per pass over a 24 h, 1 kHz file)."""
+    p, pf, ident = _opened if _opened is not None else open_file(path)
     names = pf.schema_arrow.names
     low = {}
     for nm in names:
