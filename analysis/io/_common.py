@@ -214,14 +214,16 @@ UNIT_OPTIONS = ("gyro_unit", "accel_unit", "time_unit")
 
 
 def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str | None = None,
-             time_unit: str | None = None) -> Recording:
+             time_unit: str | None = None, *, t0: float | None = None) -> Recording:
     """``rec`` with samples given in ``gyro_unit`` / ``accel_unit`` and times in ``time_unit``
     converted to SI.
 
     Where the data are writable float64 (a reader's own buffer) they are scaled in place, keeping
     their layout; a read-only memory map is copied first. Times in another unit than seconds
-    start at 0 (integer ns since an epoch keep their digits that way). ``meta["units"]`` records
-    what was converted. None for all three returns ``rec`` unchanged.
+    start at 0 (integer ns since an epoch keep their digits that way): ``t0``, the time taken
+    as 0, is ``t[0]`` unless given (a block of a longer recording passes the whole's first time,
+    so that its times are the ones the whole would get). ``meta["units"]`` records what was
+    converted. None for all three returns ``rec`` unchanged.
     """
     import dataclasses
 
@@ -248,7 +250,7 @@ def in_units(path, rec: Recording, gyro_unit: str | None = None, accel_unit: str
         data[:, j] *= f
     t = rec.t
     if "time" in factors and factors["time"][1] != 1.0:
-        t = (np.asarray(t, dtype=np.float64) - float(t[0])) * factors["time"][1]
+        t = (np.asarray(t, dtype=np.float64) - float(t[0] if t0 is None else t0)) * factors["time"][1]
     meta = dict(rec.meta)
     meta["units"] = {**(meta.get("units") or {}), **{s: u for s, (u, _) in factors.items()}}
     return dataclasses.replace(rec, t=t, data=data, meta=meta)

@@ -9,8 +9,10 @@ with, twice or more (sequential reads, never random ones).
 - Parquet: one row group per block (pyarrow writes at most 2^20 rows per group by default,
   imunoise's writer 2^20 too): the reader's own row-group path, so plain chunks are read straight
   from the file and others decoded by pyarrow, one group at a time.
-- ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block (a file whose
-  samples need a unit conversion is converted whole by the reader: give SI files).
+- ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block, each block
+  converted as the reader converts the whole (float32 or integer columns to float64, the units
+  given as reader options; times in another unit from the file's first time). A structured
+  array (named fields) is read whole.
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, :data:`CSV_PIECE_BYTES`
   of text each), the time checked across pieces with the file's line numbers.
 - generic CSV: the same pieces, after the reader's :func:`~imunoise.analysis.io.genericcsv.layout`
@@ -155,24 +157,41 @@ def _parquet(path, opts) -> Chunked:
 
 
 def _npy(path, rows, opts) -> Chunked:
-    from imunoise.analysis.io import npy
-    from imunoise.analysis.io._common import check_time
+    """An ``.npy`` file in blocks of ``rows`` from its memory map: each block converted (float64,
+    the units given as reader options) as :func:`imunoise.analysis.io.npy.read` converts the whole,
+    so that a float32 or non-SI file costs a block's memory, not a copy of the file. A structured
+    array is read whole (its fields are loaded by name, :mod:`imunoise.analysis.io.npz`)."""
+    from imunoise.analysis.io import _common, npy
 
-    rec = npy.read(path, mmap=True, _check_time=False, **opts)
-    n = len(rec)
+    units = {k: opts.pop(k, None) for k in ("gyro_unit", "accel_unit", "time_unit")}
+    lay = npy.layout(path, mmap=True, **{k: v for k, v in opts.items() if k == "channels"})
+    if isinstance(lay, dict):
+        rec = npy.read(path, mmap=True, **units, **opts)
+
+        def whole(row):
+            yield 0, rec
+
+        return Chunked.numbered(str(path), "npy", tuple(rec.channels), len(rec), whole)
+    n = len(lay)
     for a in range(0, n, rows):  # the reader's check of the times, a block at a time
         first = max(a - 1, 0)  # with the previous block's last time: a step back across blocks too
-        check_time(path, np.array(rec.t[first:min(n, a + rows)]), first_sample=first)
-        _drop_pages(rec.t)
+        _common.check_time(path, np.array(lay.t(first, min(n, a + rows))), first_sample=first)
+        _drop_pages(lay.arr)
+    t0 = float(lay.t(0, 1)[0])  # the origin of times in another unit (as the whole file's first)
+
+    def block(a, b):
+        rec = lay.recording(path, np.array(lay.t(a, b)), np.array(lay.data(a, b), dtype=np.float64),
+                            None if lay.temp_col is None else np.array(lay.temp(a, b)))
+        return _common.in_units(path, rec, **units, t0=t0)
+
+    channels = block(0, min(n, 1)).channels  # unknown units refused here, before any analysis
 
     def from_row(row):
         for a in range(min(row, n) // rows * rows, n, rows):
-            b = min(n, a + rows)
-            yield a, Recording(np.array(rec.t[a:b]), np.array(rec.data[a:b], dtype=np.float64), rec.channels,
-                               None if rec.temp is None else np.array(rec.temp[a:b]), rec.source, dict(rec.meta))
-            _drop_pages(rec.t)
+            yield a, block(a, min(n, a + rows))
+            _drop_pages(lay.arr)
 
-    return Chunked.numbered(str(path), "npy", tuple(rec.channels), n, from_row)
+    return Chunked.numbered(str(path), "npy", tuple(channels), n, from_row)
 
 
 def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -> np.ndarray:

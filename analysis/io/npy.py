@@ -45,6 +45,57 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
         False: the caller checks the times itself (the block reader, :mod:`imunoise.analysis.io.chunks`,
         a block at a time, so that the map's pages are not all resident at once).
     """
+    lay = layout(path, channels=channels, mmap=mmap)
+    if isinstance(lay, dict):  # a structured array: its fields by name
+        from imunoise.analysis.io.npz import from_named, refuse_stated_units
+
+        refuse_stated_units(path, lay, gyro_unit, accel_unit, time_unit)
+        return _common.in_units(path, from_named(path, lay, NAME), gyro_unit, accel_unit, time_unit)
+    t = lay.t()
+    if _check_time:
+        _common.check_time(path, t)
+    rec = lay.recording(path, t, lay.data(), lay.temp())
+    return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
+
+
+class Layout:
+    """Where a plain 2-D ``.npy`` array keeps its columns: ``arr`` (the map, in its stored dtype),
+    ``cols`` the data's columns, ``temp_col`` the temperature's (or None), ``names`` the channels.
+    ``t``, ``data`` and ``temp`` give rows ``a:b`` as :func:`read` gives the whole (float64 for the
+    time and samples; a view of the map where the columns are float64 and side by side), so that
+    a reader in blocks (:mod:`imunoise.analysis.io.chunks`) converts a block at a time what
+    :func:`read` would convert whole (a float32 or integer file)."""
+
+    def __init__(self, arr, cols, temp_col, names):
+        self.arr, self.cols, self.temp_col, self.names = arr, cols, temp_col, tuple(names)
+
+    def __len__(self) -> int:
+        return int(self.arr.shape[0])
+
+    def t(self, a: int = 0, b: int | None = None) -> np.ndarray:
+        t = self.arr[a:b, 0]
+        return t if t.dtype == np.float64 else t.astype(np.float64)
+
+    def data(self, a: int = 0, b: int | None = None) -> np.ndarray:
+        cols = self.cols
+        if cols == list(range(cols[0], cols[0] + len(cols))):
+            data = self.arr[a:b, cols[0]:cols[0] + len(cols)]  # a view of the memory map
+        else:
+            data = self.arr[a:b][:, cols]
+        return data if data.dtype == np.float64 else data.astype(np.float64)
+
+    def temp(self, a: int = 0, b: int | None = None):
+        return None if self.temp_col is None else self.arr[a:b, self.temp_col]
+
+    def recording(self, path, t, data, temp) -> Recording:
+        return _common.recording(path, NAME, t, data, self.names, temp, shape=list(self.arr.shape),
+                                 dtype=str(self.arr.dtype))
+
+
+def layout(path, *, channels=None, mmap: bool = True):
+    """The file's :class:`Layout` after the checks :func:`read` makes (header, shape, dtype,
+    channel names), nothing read but the header; for a structured array, its fields
+    (``{name: array}``). InputError for a file :func:`read` refuses."""
     p = _common.check_file(path)
     if not sniff(p):
         what = _common.magic_kind(_common.head(p))
@@ -55,11 +106,7 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
     except Exception as e:  # noqa: BLE001 - a broken header raises ValueError, SyntaxError, TokenError...
         raise InputError(path, f"unreadable .npy file: {' '.join(str(e).split())[:150] or type(e).__name__}") from None
     if arr.dtype.names:
-        from imunoise.analysis.io.npz import from_named, refuse_stated_units
-
-        named = {k: np.asarray(arr[k]) for k in arr.dtype.names}
-        refuse_stated_units(path, named, gyro_unit, accel_unit, time_unit)
-        return _common.in_units(path, from_named(path, named, NAME), gyro_unit, accel_unit, time_unit)
+        return {k: np.asarray(arr[k]) for k in arr.dtype.names}
     if arr.ndim != 2:
         raise InputError(path, f"expected a 2-D array (samples x (1 + channels)), got shape {arr.shape}")
     if not np.issubdtype(arr.dtype, np.floating) and not np.issubdtype(arr.dtype, np.integer):
@@ -89,28 +136,16 @@ def read(path, *, channels=None, mmap: bool = True, gyro_unit: str | None = None
         raise InputError(path, f"{c} columns after t but {len(channels)} channel names given")
     if arr.shape[0] == 0:
         raise InputError(path, "no samples (0 rows)")
-    t = arr[:, 0]
-    if t.dtype != np.float64:
-        t = t.astype(np.float64)
-    if _check_time:
-        _common.check_time(path, t)
-    temp = None
     names = list(channels)
+    temp_col = None
     if "temp" in names:
         k = names.index("temp")
-        temp = arr[:, 1 + k]
+        temp_col = 1 + k
         del names[k]
         cols = [1 + i for i in range(c) if i != k]
     else:
         cols = list(range(1, c + 1))
-    if cols == list(range(cols[0], cols[0] + len(cols))):
-        data = arr[:, cols[0]:cols[0] + len(cols)]  # a view of the memory map
-    else:
-        data = arr[:, cols]
-    if data.dtype != np.float64:
-        data = data.astype(np.float64)
-    rec = _common.recording(path, NAME, t, data, names, temp, shape=list(arr.shape), dtype=str(arr.dtype))
-    return _common.in_units(path, rec, gyro_unit, accel_unit, time_unit)
+    return Layout(arr, cols, temp_col, names)
 
 
 def _check_header(p, path) -> None:

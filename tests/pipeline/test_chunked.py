@@ -184,11 +184,14 @@ def messy_recording():
     return Recording(t, data, SIX, tp, "", {})
 
 
-@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "csv", "generic-csv",
-                                 "generic-csv-options"])
-def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, how):
+@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "npy-float32-units", "csv",
+                                 "generic-csv", "generic-csv-options"])
+def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, monkeypatch, how):
     from imunoise.analysis import io
+    from imunoise.analysis.io import chunks
     from imunoise.analysis.pipeline import analyze_path
+
+    monkeypatch.setattr(chunks, "NPY_BLOCK_ROWS", 1 << 16)  # several blocks of a .npy (each converted alone)
 
     rec = messy_recording
     ropts, fmt = None, None
@@ -208,6 +211,12 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
         ropts = {"columns": ",".join(f"{k}={v}" for k, v in names.items()), "time_unit": "ms",
                  "gyro_unit": "deg/s", "accel_unit": "mg"}
         fmt = "generic-csv"  # (its names are no reader's: detection takes it for imunoise CSV)
+    elif how == "npy-float32-units":  # converted a block at a time: float32, deg/s, g, ms (times from 5e5 ms)
+        path = tmp_path / "f.npy"
+        arr = np.column_stack([(rec.t - rec.t[0]) * 1e3 + 5e5, np.degrees(rec.data[:, :3]), rec.data[:, 3:] / 9.80665,
+                               rec.temp])
+        np.save(path, arr.astype(np.float32))
+        ropts = {"gyro_unit": "deg/s", "accel_unit": "g", "time_unit": "ms"}
     elif how == "imunoise-parquet":
         from imunoise.analysis.io import parquet
 
@@ -240,7 +249,7 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
     _close(_strip(blk), _strip(mem))
 
 
-@pytest.mark.parametrize("fmt", ["parquet", "npy", "csv"])
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "npy-float32", "csv"])
 def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path, fmt):
     """Peak RSS of the chunked path does not grow with the recording: six times the rows (240 MB
     more samples; for CSV four times, 300 MB more text), the same peak within 50 MB (the
@@ -264,9 +273,11 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path, fmt):
         cols = {"t": np.arange(n) / 1000.0}
         for j, c in enumerate(SIX):
             cols[c] = rng.normal(size=n) * 1e-3 + (9.81 if c == "az" else 0.0)
-        paths[n] = tmp_path / f"r{n}.{fmt}"
+        paths[n] = tmp_path / f"r{n}.{fmt.split('-')[0]}"
         if fmt == "parquet":
             pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
+        elif fmt == "npy-float32":  # converted to float64 a block at a time, not as a copy of the file
+            np.save(paths[n], np.column_stack([cols["t"]] + [cols[c] for c in SIX]).astype(np.float32))
         else:
             io.write(Recording(cols["t"], np.column_stack([cols[c] for c in SIX]), SIX), paths[n], fmt)
     # VmHWM, this process image's own peak (ru_maxrss keeps the forking parent's across exec)
