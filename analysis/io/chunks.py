@@ -23,12 +23,11 @@ with, twice or more (sequential reads, never random ones).
   message says where and what to do).
 
 - run directories (what ``imunoise acquire`` writes): the data files in order, a batch of 2^18
-  rows at a time, after a look at every file's footer (rows, columns, the times' ranges) and one
-  read of the temperature column alone, so that each block's temperature gaps are interpolated
-  between the same neighbours as the whole run's (that read also checks that the times increase
-  throughout). A run whose times repeat or whose files overlap in time (the reader sorts it and
-  drops rows written twice, needing the whole run) and the reader's options (``segments``,
-  ``host_time``) are read whole instead.
+  rows at a time, after a read of the times and temperature alone, so that each block's
+  temperature gaps are interpolated between the same neighbours as the whole run's; a run whose
+  times repeat or whose files overlap (the reader sorts it and drops rows written twice) from a
+  merge of its files, in the reader's order (:mod:`imunoise.analysis.io._chunks_run`). Read whole
+  instead: a run with ``host_time``, or one whose times go back within a data file.
 
 Other formats are not chunked yet (:func:`open_chunks` says so; ``imunoise analyze`` reads them
 whole, and says so in the document's ``engine``).
@@ -37,7 +36,6 @@ whole, and says so in the document's ``engine``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable, Iterator
 
 import numpy as np
@@ -116,7 +114,9 @@ def open_chunks(path, format: str | None = None, *, rows: int | None = None, **r
 
         return (_chunks_text.csv if fmt == "csv" else _chunks_text.generic_csv)(path, read_options)
     if fmt == "rundir":
-        return _rundir(path, read_options)
+        from imunoise.analysis.io._chunks_run import run_dir
+
+        return run_dir(path, read_options)
     raise InputError(path, f"reading {fmt} in blocks is not supported yet (the bounded-memory path reads "
                            f"{', '.join(CHUNKED)}); convert it, e.g. imunoise simulate's writers or pandas' to_parquet")
 
@@ -223,114 +223,6 @@ def _drop_pages(view) -> None:
 #: bytes of text per piece of a CSV read in blocks (:mod:`imunoise.analysis.io._chunks_text`): a quarter of the whole-file reader's (its
 #: text, its Arrow table and its arrays are a piece's memory; Arrow's parser still gets 8 blocks)
 CSV_PIECE_BYTES = 32 << 20
-
-
-def _rundir(path, opts) -> Chunked:
-    """A run directory in blocks (module docstring): what :func:`imunoise.analysis.io.rundir.read`
-    gives for the run, block by block, where its times increase throughout."""
-    import pyarrow.parquet as pq
-
-    from imunoise.analysis.io import rundir
-    from imunoise.analysis.io._common import check_claim
-    from imunoise.analysis.types import CHANNELS
-
-    extra = {k for k, v in opts.items() if k != "progress" and v not in (None, False)}
-    if extra:
-        raise InputError(path, f"a run directory is read in blocks without reader options ({', '.join(sorted(extra))} "
-                               "given): read whole")
-    run = Path(path)
-    man = rundir.read_manifest(run)
-    files = rundir.data_files(run)
-    found, skipped = rundir.footers(files)
-    usable, rows, last_max, starts = [], 0, -np.inf, []
-    for f, md, have in found:  # the times' ranges: the row groups follow each other
-        ti = md.schema.to_arrow_schema().names.index("t")
-        for g in range(md.num_row_groups):
-            st = md.row_group(g).column(ti).statistics
-            if md.row_group(g).num_rows == 0:
-                continue
-            if st is None or not st.has_min_max or not st.min > last_max:
-                raise InputError(path, "the run's data files overlap in time (or state no time range): the reader "
-                                       "sorts such a run, which needs all of it in memory")
-            last_max = st.max
-        usable.append((f, "temp" in have))
-        starts.append(rows)  # the file's first row in the run
-        rows += md.num_rows
-    if not usable:
-        raise InputError(run, "no samples recorded yet" if not skipped else
-                         f"no readable data files ({skipped[0]['file']}: {skipped[0]['problem']})")
-    check_claim(run, f"{rows} rows in {len(usable)} data file(s)", rows * 8 * 10,
-                sum(f.stat().st_size for f, _ in usable), budget=float("inf"))
-    meta = {k: v for k, v in man.items() if k != "schema"}
-    meta.update({"run_dir": str(run), "manifest_schema": man.get("schema"), "skipped_files": skipped,
-                 "data_files": len(files)})
-    batch = 1 << 18
-
-    def batches(columns, first_file=0):
-        for fi in range(first_file, len(usable)):
-            f, has_temp = usable[fi]
-            cols = [c for c in columns if c != "temp" or has_temp]
-            pf = pq.ParquetFile(f)
-            for b in pf.iter_batches(batch_size=batch, columns=cols):
-                yield fi, {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
-
-    # the temperature alone first: each block's nearest finite readings before and after it, so
-    # that its gaps are interpolated as np.interp over the whole run interpolates them
-    firsts, lasts, pos, last_t = [], [], 0, -np.inf
-    file_last = [None] * len(usable)  # the last time up to and including each file (a read may start after it)
-    for fi, b in batches(("t", "temp")):
-        t = np.asarray(b["t"], dtype=np.float64)
-        if len(t) and (not t[0] > last_t or not np.all(np.diff(t) > 0)):
-            # the reader sorts such a run (a time repeated, or out of order) and drops rows
-            # written twice, before it interpolates the temperature: all of it at once
-            raise InputError(path, "the run's times do not increase throughout (a time repeated or a data file out "
-                                   "of order): the reader sorts such a run, which needs all of it in memory")
-        last_t = float(t[-1]) if len(t) else last_t
-        file_last[fi] = last_t
-        tp = b.get("temp")
-        k = len(t)
-        if tp is not None:
-            ok = np.flatnonzero(np.isfinite(tp))
-            if ok.size:
-                firsts.append((pos + int(ok[0]), float(tp[ok[0]])))
-                lasts.append((pos + int(ok[-1]), float(tp[ok[-1]])))
-        pos += k
-    any_temp = bool(firsts)
-    for fi in range(1, len(usable)):  # a file without rows: the last time before it
-        if file_last[fi] is None:
-            file_last[fi] = file_last[fi - 1]
-
-    def from_row(row):
-        fk = max(0, int(np.searchsorted(starts, row, side="right")) - 1)  # the file that holds the row
-        pos = starts[fk]
-        last_t = file_last[fk - 1] if fk > 0 and file_last[fk - 1] not in (None, -np.inf) else None
-        for _fi, b in batches(("t", *CHANNELS, "temp"), first_file=fk):
-            t = np.asarray(b["t"], dtype=np.float64)
-            k = len(t)
-            if k == 0:
-                continue
-            if not np.all(np.diff(t) > 0) or (last_t is not None and not t[0] > last_t):  # changed since
-                raise InputError(path, "the run's times do not increase throughout: its files changed while it "
-                                       "was read")
-            last_t = float(t[-1])
-            data = np.empty((k, len(CHANNELS)), order="F")
-            for i, c in enumerate(CHANNELS):
-                data[:, i] = b[c]
-            temp = None
-            if any_temp:
-                tp = np.asarray(b["temp"], dtype=np.float64) if "temp" in b else np.full(k, np.nan)
-                ok = np.isfinite(tp)
-                if not ok.all():
-                    tp = interp_across(np.arange(pos, pos + k), tp, ok, [p for p in lasts if p[0] < pos][-1:],
-                                       [p for p in firsts if p[0] >= pos + k][:1])
-                temp = tp
-            from imunoise.analysis.io._common import check_time
-
-            check_time(run, t)
-            yield pos, Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
-            pos += k
-
-    return Chunked.numbered(str(path), "rundir", tuple(CHANNELS), int(rows), from_row)
 
 
 def size_of(path, format: str) -> tuple[int, int]:

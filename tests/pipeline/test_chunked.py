@@ -404,15 +404,123 @@ def test_a_run_directory_in_blocks_gives_the_document_of_the_run_read_whole(tmp_
     _close(_strip(blk), _strip(mem))
 
 
-def test_a_run_whose_files_overlap_is_read_whole_and_says_why(messy_recording, tmp_path):
+@pytest.mark.parametrize("case", ["overlap", "repeated", "segments"])
+def test_a_run_whose_times_repeat_or_files_overlap_is_analysed_in_blocks(messy_recording, tmp_path, case):
+    """The reader sorts such a run and drops rows written twice; in blocks, a merge of its files
+    gives the same rows in the same order (analysis/io/_chunks_run.py): the same document."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     from imunoise.analysis.pipeline import analyze_path
 
-    run = _run_dir(tmp_path, messy_recording, 3, overlap=True)
+    ropts = None
+    if case == "overlap":  # the last file starts 10 rows before the one before it ends
+        run = _run_dir(tmp_path, messy_recording, 3, overlap=True)
+    elif case == "repeated":  # a sample written twice and a time repeated with other values
+        run = _run_dir(tmp_path, messy_recording, 3)
+    else:  # two daemon sessions, the second's rows in a file of their own, one of them asked for
+        run = _run_dir(tmp_path, messy_recording, 4, overlap=True)
+        f = sorted((run / "data").iterdir())[-1]
+        tab = pq.read_table(f)
+        seg = np.ones(tab.num_rows, dtype=np.int32)
+        seg[: tab.num_rows // 2] = 0
+        pq.write_table(tab.set_column(tab.schema.get_field_index("segment"), "segment", pa.array(seg)), f,
+                       row_group_size=50_000)
+        ropts = {"segments": "0"}
+    mem = analyze_path(str(run), memory_limit="64G", read_options=ropts)
+    blk = analyze_path(str(run), memory_limit=1, read_options=ropts)
+    assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked", blk["engine"]
+    assert mem["samples"] == blk["samples"]
+    written = sum(pq.read_metadata(f).num_rows for f in (run / "data").iterdir())
+    assert mem["samples"] < written  # rows written twice dropped (or another segment's left out)
+    _close(_strip(blk), _strip(mem))
+
+
+def _random_run(root, seed):
+    """A run of 3-6 data files with what a merge must get right: files overlapping the one before
+    (their shared rows written twice), times repeated with other values or the same, NaN samples,
+    few distinct values (ties in every column), a sparse temperature, two segments."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io.rundir import chunk_name
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2000, 6000))
+    t = np.arange(n) * 0.005
+    data = rng.integers(0, 3, size=(n, 6)) * 0.1
+    data[rng.integers(0, n, 5), rng.integers(0, 6, 5)] = np.nan
+    temp = np.full(n, np.nan)
+    temp[rng.integers(0, n, 12)] = rng.normal(25.0, 1.0, 12)
+    seg = (np.arange(n) > n // 2).astype(np.int32)
+    rep = np.sort(rng.integers(1, n, 300))  # a time repeated: values copied or not
+    copy = rng.random(300) < 0.5
+    t = np.insert(t, rep, t[rep - 1])
+    extra = np.where(copy[:, None], data[rep - 1], rng.integers(0, 3, size=(300, 6)) * 0.1)
+    data, temp, seg = np.insert(data, rep, extra, axis=0), np.insert(temp, rep, np.nan), np.insert(seg, rep, seg[rep - 1])
+    run = root / f"run{seed}"
+    (run / "data").mkdir(parents=True)
+    (run / "manifest.json").write_text(json.dumps({"schema": "imunoise.run/1", "run_id": str(seed)}))
+    k = int(rng.integers(3, 7))
+    edges = np.sort(rng.choice(np.arange(100, len(t) - 100), size=k - 1, replace=False))
+    edges = np.concatenate([[0], edges, [len(t)]])
+    for i in range(k):
+        a, b = int(edges[i]), int(edges[i + 1])
+        if i and rng.random() < 0.6:
+            a -= int(rng.integers(1, 300))  # overlaps the file before: those rows written twice
+        cols = {"t": t[a:b], **{c: data[a:b, j] for j, c in enumerate(SIX)}, "segment": seg[a:b]}
+        if rng.random() < 0.8:
+            cols["temp"] = temp[a:b]
+        pq.write_table(pa.table(cols), run / "data" / chunk_name(10 * i, 10 * i + 9),
+                       row_group_size=int(rng.integers(200, 2000)))
+    return run
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_a_run_merged_in_blocks_is_the_run_the_reader_sorts(tmp_path, monkeypatch, seed):
+    """Block by block, the rows rundir.read gives (sorted, rows written twice dropped, the
+    temperature interpolated), exactly, for batches much smaller than the files."""
+    from imunoise.analysis.io import _chunks_run, rundir
+    from imunoise.analysis.io.chunks import open_chunks
+
+    monkeypatch.setattr(_chunks_run, "BATCH_ROWS", 128 + 37 * seed)
+    run = _random_run(tmp_path, seed)
+    for segments in (None, "1", "0,1"):
+        whole = rundir.read(run, segments=segments)
+        c = open_chunks(run, "rundir", segments=segments)
+        blocks = list(c())
+        assert c.rows == len(whole) == sum(len(b) for b in blocks)
+        np.testing.assert_array_equal(np.concatenate([b.t for b in blocks]), whole.t)
+        np.testing.assert_array_equal(np.concatenate([b.data for b in blocks]), whole.data)
+        if whole.temp is None:
+            assert all(b.temp is None for b in blocks)
+        else:
+            np.testing.assert_array_equal(np.concatenate([b.temp for b in blocks]), whole.temp)
+        assert blocks[0].meta.get("reordered") == whole.meta.get("reordered") is True
+        starts = [p for p, _ in c.starting_at(len(whole) // 2)]
+        assert starts[0] == 0  # a merged run is read from its start
+
+
+def test_a_run_read_in_blocks_says_when_it_is_read_whole(messy_recording, tmp_path):
+    """What the blocks cannot give as the reader does: host_time (arrays in meta), and a data file
+    whose times go back within it (the merge takes each file in order)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.pipeline import analyze_path
+
+    run = _run_dir(tmp_path, messy_recording, 3)
+    doc = analyze_path(str(run), memory_limit=1, read_options={"host_time": True})
+    assert doc["engine"]["path"] == "in_memory" and "host_time" in doc["engine"]["reason"]
+    f = sorted((run / "data").iterdir())[1]
+    tab = pq.read_table(f)
+    t = tab.column("t").to_numpy().copy()
+    t[100], t[101] = t[101], t[100]
+    pq.write_table(tab.set_column(0, "t", pa.array(t)), f)
     doc = analyze_path(str(run), memory_limit=1)
-    assert doc["engine"]["path"] == "in_memory" and "overlap in time" in doc["engine"]["reason"]
-    run2 = _run_dir(tmp_path / "b", messy_recording, 3)  # times repeated (rows written twice)
-    doc = analyze_path(str(run2), memory_limit=1)
-    assert doc["engine"]["path"] == "in_memory" and "do not increase" in doc["engine"]["reason"]
+    assert doc["engine"]["path"] == "in_memory" and "go back within it" in doc["engine"]["reason"]
 
 
 def test_a_large_run_directory_is_described_from_its_footers(tmp_path):

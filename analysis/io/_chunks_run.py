@@ -1,0 +1,260 @@
+"""A run directory read in blocks (issue #23): what :func:`imunoise.analysis.io.chunks.open_chunks`
+gives for ``rundir``, block by block what :func:`imunoise.analysis.io.rundir.read` gives whole.
+
+The whole-run reader joins the data files in order, keeps the segments asked for
+(``segments``), and where the times do not increase throughout (a time repeated, a file that
+overlaps the one before) sorts the rows by time, then by their values, and drops the rows
+written twice (same time, same values), before it interpolates the temperature's gaps. In blocks:
+
+1. One read of the times and the temperature alone (and the segment, to filter), file by file:
+   the rows kept, each file's first and last time, whether the times increase throughout.
+2. Where they do, the blocks are the files' batches in order; each block's temperature gaps are
+   interpolated between the same neighbours as the whole run's (the first read found them).
+3. Where they do not, the blocks come from a merge of the files (:func:`_merged`): each file's
+   times must not decrease within it (else the run is read whole); a file is opened when the
+   merge reaches its first time, and a block holds every row earlier than the first time any
+   open file or file still to open can give, sorted and rid of rows written twice as the whole
+   run is. A second read (all columns, merged) then counts the rows and finds the temperature's
+   neighbours in that order. The memory is a batch per file open at once: two where one file
+   overlaps the next.
+
+``host_time`` (the receive times as arrays in ``meta``) is not for an analysis: a run read with it
+is read whole.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from imunoise.analysis.errors import InputError
+from imunoise.analysis.types import CHANNELS, Recording
+
+#: rows per batch read from a data file (pyarrow's ``iter_batches``), as the whole-run reader reads
+BATCH_ROWS = 1 << 18
+
+
+@dataclass
+class _File:
+    path: Path
+    temp: bool  # has a temperature column
+    segment: bool  # has a segment column
+    rows: int = 0  # rows kept (after the segment filter), from the first read
+    first: float = np.inf  # its smallest time kept
+    last: float = -np.inf  # its last time kept
+    sorted: bool = True  # times do not decrease within it
+
+
+def run_dir(path, opts):
+    """:class:`~imunoise.analysis.io.chunks.Chunked` blocks of a run directory (module docstring)."""
+    from imunoise.analysis.io import rundir
+    from imunoise.analysis.io._common import check_claim
+    from imunoise.analysis.io.chunks import Chunked, interp_across
+
+    extra = {k for k, v in opts.items() if k not in ("progress", "segments") and v not in (None, False)}
+    if extra:
+        raise InputError(path, f"a run directory is read in blocks without the reader's options {', '.join(sorted(extra))} "
+                               "(given): read whole")
+    run = Path(path)
+    man = rundir.read_manifest(run)
+    want = None if opts.get("segments") is None else sorted(rundir._segments(run, opts["segments"]))
+    files = rundir.data_files(run)
+    found, skipped = rundir.footers(files)
+    usable = [_File(f, "temp" in have, "segment" in have) for f, _md, have in found]
+    if not usable:
+        raise InputError(run, "no samples recorded yet" if not skipped else
+                         f"no readable data files ({skipped[0]['file']}: {skipped[0]['problem']})")
+    footer_rows = sum(md.num_rows for _f, md, _have in found)
+    check_claim(run, f"{footer_rows} rows in {len(usable)} data file(s)", footer_rows * 8 * 10,
+                sum(fl.path.stat().st_size for fl in usable), budget=float("inf"))
+    meta = {k: v for k, v in man.items() if k != "schema"}
+    meta.update({"run_dir": str(run), "manifest_schema": man.get("schema"), "skipped_files": skipped,
+                 "data_files": len(files)})
+
+    # 1. the times (and temperature) alone, file by file
+    increasing, prev, pos = True, -np.inf, 0
+    firsts, lasts = [], []  # the first and last finite temperature of each batch: (row, value)
+    starts = []  # each file's first row in the run
+    for fl in usable:
+        starts.append(pos)
+        for b in _batches(run, fl, ("t", "temp"), want):
+            t = b["t"]
+            if np.isnan(t).any():  # the whole-run reader refuses it, with the sample's number
+                raise InputError(run, "a time in the run is not a number: the reader sorts such a run to refuse it")
+            if len(t):
+                step = np.diff(t)
+                if (fl.rows and t[0] < fl.last) or np.any(step < 0):
+                    fl.sorted = False
+                increasing = increasing and t[0] > prev and bool(np.all(step > 0))
+                prev = fl.last = float(t[-1])
+                fl.first = min(fl.first, float(t.min()))
+            _temp_ends(b["temp"], pos, firsts, lasts)
+            fl.rows += len(t)
+            pos += len(t)
+    rows = pos
+    if rows == 0:
+        raise InputError(run, "no samples in the segments asked for" if want is not None else "no samples recorded yet")
+    if not increasing:
+        bad = next((fl for fl in usable if not fl.sorted), None)
+        if bad is not None:
+            raise InputError(path, f"the times of data file {bad.path.name} go back within it: the reader sorts such "
+                                   "a run, which needs all of it in memory")
+        meta["reordered"] = True
+        # 2. the run's own order: its rows and the temperature's ends counted again, merged
+        firsts, lasts, pos = [], [], 0
+        for b in _merged(run, usable, ("t", *CHANNELS, "temp"), want):
+            _temp_ends(b["temp"], pos, firsts, lasts)
+            pos += len(b["t"])
+        rows = pos
+    any_temp = bool(firsts)
+
+    def block(pos, b):
+        t = b["t"]
+        k = len(t)
+        data = np.empty((k, len(CHANNELS)), order="F")
+        for i, c in enumerate(CHANNELS):
+            data[:, i] = b[c]
+        temp = None
+        if any_temp:
+            tp = b["temp"]
+            ok = np.isfinite(tp)
+            if not ok.all():
+                tp = interp_across(np.arange(pos, pos + k), tp, ok, [p for p in lasts if p[0] < pos][-1:],
+                                   [p for p in firsts if p[0] >= pos + k][:1])
+            temp = tp
+        return Recording(t=t, data=data, channels=CHANNELS, temp=temp, source=str(run), meta=dict(meta))
+
+    changed = InputError(path, "the run's data files changed while it was read")
+
+    def in_order(row):
+        fk = max(0, int(np.searchsorted(starts, row, side="right")) - 1)  # the file that holds the row
+        pos = starts[fk]
+        last_t = usable[fk - 1].last if fk > 0 and pos > 0 else -np.inf
+        for fl in usable[fk:]:
+            for b in _batches(run, fl, ("t", *CHANNELS, "temp"), want):
+                t = b["t"]
+                if not len(t):
+                    continue
+                if not t[0] > last_t or not np.all(np.diff(t) > 0):
+                    raise changed
+                last_t = float(t[-1])
+                yield pos, block(pos, b)
+                pos += len(t)
+        if pos != rows:
+            raise changed
+
+    def merged(row):  # from the start: a part of the run is found by reading what comes before
+        pos, last_t = 0, -np.inf
+        for b in _merged(run, usable, ("t", *CHANNELS, "temp"), want):
+            t = b["t"]
+            if not t[0] > last_t:
+                raise changed
+            last_t = float(t[-1])
+            yield pos, block(pos, b)
+            pos += len(t)
+        if pos != rows:
+            raise changed
+
+    return Chunked.numbered(str(path), "rundir", tuple(CHANNELS), int(rows), in_order if increasing else merged)
+
+
+def _temp_ends(tp, pos, firsts, lasts) -> None:
+    ok = np.flatnonzero(np.isfinite(tp))
+    if ok.size:
+        firsts.append((pos + int(ok[0]), float(tp[ok[0]])))
+        lasts.append((pos + int(ok[-1]), float(tp[ok[-1]])))
+
+
+def _batches(run, fl: _File, columns, want):
+    """A data file's batches as ``{column: float64 array}`` (``temp`` NaN where the file has none),
+    the segments asked for kept as the whole-run reader keeps them (a file without a segment
+    column then gives nothing). InputError if the file does not read: the run is then read whole,
+    and that reader says what it does with such a file."""
+    import pyarrow.parquet as pq
+
+    if want is not None and not fl.segment:
+        return
+    cols = [c for c in columns if c != "temp" or fl.temp] + (["segment"] if want is not None else [])
+    try:
+        pf = pq.ParquetFile(fl.path)
+        batches = pf.iter_batches(batch_size=BATCH_ROWS, columns=cols)
+        for b in batches:
+            arrs = {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
+            if want is not None:
+                mask = np.isin(arrs.pop("segment"), want)
+                if not mask.any():
+                    continue
+                arrs = {k: v[mask] for k, v in arrs.items()}
+            out = {k: np.asarray(v, dtype=np.float64) for k, v in arrs.items()}
+            if "temp" in columns and "temp" not in out:
+                out["temp"] = np.full(len(out["t"]), np.nan)
+            yield out
+    except InputError:
+        raise
+    except Exception as e:  # noqa: BLE001 - ArrowException, OSError: a file damaged past its footer
+        raise InputError(run, f"data file {fl.path.name} does not read in blocks ({' '.join(str(e).split())[:150]}): "
+                              "read whole") from None
+
+
+def _merged(run, files, columns, want):
+    """The rows of ``files`` (each with its times not decreasing) in the whole-run reader's order:
+    by time, then by the values of the channels in order, rows of equal time and values once (the
+    first in the files' order), as ``{column: array}`` blocks (module docstring, 3)."""
+    first = np.array([fl.first for fl in files], dtype=np.float64)
+    to_open = np.minimum.accumulate(first[::-1])[::-1]  # the earliest time a file not yet opened holds
+    streams = []  # [batches, pending rows {column: array}, done], in the files' order
+    nxt = 0
+
+    def load(s) -> None:
+        try:
+            b = next(s[0])
+        except StopIteration:
+            s[2] = True
+            return
+        if len(s[1]["t"]) and len(b["t"]) and b["t"][0] < s[1]["t"][-1]:
+            raise InputError(run, "the run's data files changed while it was read")
+        s[1] = {k: np.concatenate([s[1][k], b[k]]) for k in b}
+
+    empty = {c: np.empty(0) for c in columns}
+    while True:
+        for s in streams:
+            while not s[2] and not len(s[1]["t"]):
+                load(s)
+        streams = [s for s in streams if len(s[1]["t"]) or not s[2]]
+        open_at = to_open[nxt] if nxt < len(files) else np.inf
+        stream_at = min((s[1]["t"][-1] for s in streams if not s[2]), default=np.inf)
+        if nxt < len(files) and open_at <= stream_at:  # a file that may hold rows before any pending
+            streams.append([_batches(run, files[nxt], columns, want), dict(empty), False])
+            nxt += 1
+            continue
+        bound = min(open_at, stream_at)
+        parts = []
+        for s in streams:
+            k = len(s[1]["t"]) if bound == np.inf else int(np.searchsorted(s[1]["t"], bound, side="left"))
+            if k:
+                parts.append({c: v[:k] for c, v in s[1].items()})
+                s[1] = {c: v[k:] for c, v in s[1].items()}
+        if parts:
+            yield _sorted({c: np.concatenate([p[c] for p in parts]) for c in columns})
+            continue
+        if bound == np.inf:
+            return
+        for s in streams:  # every pending row is at the bound: more of the files that set it
+            if not s[2] and s[1]["t"][-1] == bound:
+                load(s)
+
+
+def _sorted(b: dict) -> dict:
+    """A block by time, then by the channels' values (a stable sort, as ``np.lexsort`` in
+    :func:`imunoise.analysis.io.rundir.read`), without the rows that repeat the one before it in
+    time and every value (a sample written twice)."""
+    t = b["t"]
+    if np.all(np.diff(t) > 0):
+        return b
+    data = np.column_stack([b[c] for c in CHANNELS])
+    order = np.lexsort(tuple(data[:, j] for j in range(data.shape[1] - 1, -1, -1)) + (t,))
+    t, data = t[order], data[order]
+    keep = np.concatenate(([True], ~((np.diff(t) == 0) & np.all(data[1:] == data[:-1], axis=1))))
+    return {c: v[order][keep] for c, v in b.items()}
