@@ -24,7 +24,7 @@ def _piece_bytes() -> int:
 
 def csv(path, opts) -> Chunked:
     from imunoise.analysis.io import _common, imucsv
-    from imunoise.analysis.io._fastcsv import iter_pieces
+    from imunoise.analysis.io._fastcsv import data_lines, iter_pieces
 
     unknown = set(opts) - {"gyro_unit", "accel_unit", "time_unit"}
     if unknown:
@@ -43,7 +43,8 @@ def csv(path, opts) -> Chunked:
             if learn is not None:
                 learn.append((pos, a, (line, last)))
             # across pieces too: the previous piece's last time before this one's first
-            _common.check_time(path, t if last is None else np.r_[last, t], first_line=line if last is None else line - 1)
+            _common.check_time(path, t if last is None else np.r_[last, t], first_line=line if last is None else line - 1,
+                               first_sample=pos if last is None else pos - 1, lines=data_lines(p, header_line))
             last = float(t[-1])
             rec = _common.recording(path, imucsv.NAME, t, arrays["data"], channels, arrays.get("temp"),
                                     ignored_columns=ignored or None)
@@ -82,7 +83,7 @@ def generic_csv(path, opts) -> Chunked:
     """A generic CSV file in the reader's pieces (module docstring)."""
     from imunoise.analysis import io
     from imunoise.analysis.io import genericcsv
-    from imunoise.analysis.io._fastcsv import iter_pieces
+    from imunoise.analysis.io._fastcsv import data_lines, iter_pieces
 
     opts = io.check_options(path, "generic-csv", {k: v for k, v in opts.items() if k != "progress"})
     lay = genericcsv.layout(path, **opts)

@@ -152,11 +152,15 @@ def text_header(path, what: str) -> tuple[Path, str | None, int]:
     return p, (lines[0] if lines else None), header_line_no(data)
 
 
-def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: str = "t", first_sample: int = 0) -> None:
+def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: str = "t", first_sample: int = 0,
+               lines=None) -> None:
     """Reject non-finite or decreasing timestamps; equal timestamps pass (the analysis reports them).
 
     ``first_line`` is the file line of sample 0 (for text files), so the error names the line;
     ``first_sample`` the number of ``t[0]`` in the file (a block of a file checked piece by piece).
+    ``lines`` (text files with blank lines, which the parser skips): ``row -> line`` of the
+    file's rows (:func:`imunoise.analysis.io._fastcsv.data_lines`), asked for the faulty row
+    only; where it knows no line, ``first_line`` counts.
     """
     t = np.asarray(t)
     if t.size == 0:
@@ -168,19 +172,20 @@ def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: st
     want = np.float64 if t.dtype.kind == "f" else np.int64
     i, kind = first_time_fault(np.ascontiguousarray(t, dtype=want))
     if kind == 1:
-        raise InputError(path, "time is not a finite number", **_where(int(i) + first_sample, first_line, column))
+        raise InputError(path, "time is not a finite number", **_where(int(i), first_sample, first_line, column, lines))
     if kind == 2:
         raise InputError(
             path,
             f"time goes backwards ({t[i].item()!r} after {t[i - 1].item()!r}); timestamps must not decrease",
-            **_where(int(i) + first_sample, first_line, column),
+            **_where(int(i), first_sample, first_line, column, lines),
         )
 
 
-def _where(i: int, first_line: int | None, column: str) -> dict:
-    if first_line is None:
-        return {"line": None, "column": f"{column} (sample {i})"}
-    return {"line": first_line + i, "column": column}
+def _where(i: int, first_sample: int, first_line: int | None, column: str, lines=None) -> dict:
+    if first_line is None and lines is None:
+        return {"line": None, "column": f"{column} (sample {i + first_sample})"}
+    line = lines(i + first_sample) if lines is not None else None
+    return {"line": first_line + i if line is None else line, "column": column}
 
 
 def recording(path, fmt: str, t, data, channels, temp=None, **meta) -> Recording:

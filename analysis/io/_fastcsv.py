@@ -219,6 +219,45 @@ def _release(mm) -> None:
             pass
 
 
+def data_lines(path, skip_lines: int):
+    """``row -> line``: the file line (from 1) of data row ``row`` (from 0) of a text file whose
+    data start after ``skip_lines`` lines, blank lines not counted (Arrow's parser skips them, so
+    the row's number and its line part after the first blank one). Scans the file on each call
+    (a few tenths of a second a gigabyte): for the line of an error, not for every row."""
+
+    def line_of(row: int) -> int | None:
+        try:
+            with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+                return _data_line(mm, skip_lines, int(row))
+        except (OSError, ValueError):  # gone, or empty: no line to name
+            return None
+
+    return line_of
+
+
+def _data_line(mm, skip_lines: int, row: int, step: int = 16 << 20) -> int | None:
+    size = len(mm)
+    line, start, left = 1, 0, row  # the line that begins at byte ``start``; data rows still to pass
+    for a in range(0, size, step):
+        buf = np.frombuffer(mm[a:min(size, a + step)], dtype=np.uint8)
+        rel = np.flatnonzero(buf == 10)  # the newlines of this slice
+        if not rel.size:
+            continue
+        ends = rel + a
+        starts = np.concatenate(([start], ends[:-1] + 1))
+        lines = line + np.arange(ends.size)
+        before = np.where(rel > 0, buf[np.maximum(rel - 1, 0)], mm[a - 1] if a else 0)  # the byte before each
+        width = ends - starts - ((before == 13) & (ends > starts))  # "\r\n": a line of only "\r" is empty too
+        count = np.cumsum((lines > skip_lines) & (width > 0))
+        if count[-1] > left:
+            return int(lines[np.searchsorted(count, left + 1)])
+        left -= int(count[-1])
+        line, start = int(lines[-1]) + 1, int(ends[-1]) + 1
+    if left == 0 and start < size and line > skip_lines and mm[start:size].rstrip(b"\r"):
+        return line  # the last line, without a newline
+    return None
+
+
 def _newlines(mm, a: int, b: int, step: int = 16 << 20) -> int:
     """Newlines in ``mm[a:b]``, counted in slices of ``step`` bytes (not one copy of it all)."""
     return sum(mm[i:min(b, i + step)].count(b"\n") for i in range(a, b, step))

@@ -21,7 +21,7 @@ import numpy as np
 
 from imunoise.analysis.errors import InputError
 from imunoise.analysis.io import _common
-from imunoise.analysis.io._fastcsv import Group, read_numeric
+from imunoise.analysis.io._fastcsv import Group, data_lines, read_numeric
 from imunoise.analysis.types import CHANNELS, Recording
 
 NAME = "euroc"
@@ -74,7 +74,7 @@ def read(path, *, progress=None, **_) -> Recording:
     ns = arrays["t"]
     if len(ns) == 0:
         raise InputError(p, "header only: no samples")
-    _common.check_time(p, ns, first_line=header_line + 1, column=names[0])
+    _common.check_time(p, ns, first_line=header_line + 1, column=names[0], lines=data_lines(p, header_line))
     t0 = int(ns[0])
     t = (ns - t0).astype(np.float64)
     del ns

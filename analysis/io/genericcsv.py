@@ -42,7 +42,7 @@ import numpy as np
 
 from imunoise.analysis.errors import InputError
 from imunoise.analysis.io import _common
-from imunoise.analysis.io._fastcsv import Group, read_numeric
+from imunoise.analysis.io._fastcsv import Group, data_lines, read_numeric
 from imunoise.analysis.si import G0, G_UNITS, GYRO_UNITS, TIME_UNITS, canonical_unit, guess_time_unit  # noqa: F401 - re-exported
 from imunoise.analysis.types import CHANNELS, Recording
 
@@ -446,11 +446,12 @@ def block(path, lay: Layout, base: dict, arrays: dict, pos: int, *, last_t=None)
     units, inferred = dict(lay.units), {**lay.inferred, **base["inferred"]}
     if lay.time_col:
         traw = arrays["t"]
+        lines = data_lines(lay.p, lay.skip)  # the line of a bad time, past blank lines too
         if last_t is None:
-            _common.check_time(path, traw, first_line=first_line, column=lay.time_col)
+            _common.check_time(path, traw, first_line=first_line, column=lay.time_col, first_sample=pos, lines=lines)
         else:  # across pieces too: the previous piece's last time before this one's first
             _common.check_time(path, np.r_[np.asarray(last_t, dtype=traw.dtype), traw], first_line=first_line - 1,
-                               column=lay.time_col)
+                               column=lay.time_col, first_sample=pos - 1, lines=lines)
         units["time"] = base["unit"]
         scale = TIME_UNITS[units["time"]]
         t0 = base["t0"]

@@ -19,7 +19,7 @@ import numpy as np
 
 from imunoise.analysis.errors import InputError
 from imunoise.analysis.io import _common
-from imunoise.analysis.io._fastcsv import Group, read_numeric
+from imunoise.analysis.io._fastcsv import Group, data_lines, read_numeric
 from imunoise.analysis.types import CHANNELS, Recording
 
 NAME = "csv"
@@ -103,7 +103,7 @@ def read(path, *, progress=None, **options) -> Recording:
     t = arrays["t"]
     if len(t) == 0:
         raise InputError(path, "header only: no samples")
-    _common.check_time(path, t, first_line=header_line_no + 1)
+    _common.check_time(path, t, first_line=header_line_no + 1, lines=data_lines(p, header_line_no))
     rec = _common.recording(path, NAME, t, arrays["data"], channels, arrays.get("temp"),
                             ignored_columns=ignored or None)
     return _common.in_units(path, rec, options.get("gyro_unit"), options.get("accel_unit"), options.get("time_unit"))

@@ -1,0 +1,76 @@
+"""The line an error names in a CSV file is the file's line, past blank lines too.
+
+Arrow's parser skips blank lines, so a row's number and its line part after the first one; a bad
+time (backwards, not a number) is found by row, and its line is looked up in the file
+(``_fastcsv.data_lines``). Whole-file reads and reads in blocks (pieces small enough that the
+fault is several pieces in) name the same line.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from imunoise.analysis import io
+from imunoise.analysis.errors import InputError
+from imunoise.analysis.io._fastcsv import _data_line
+
+FORMATS = {
+    "csv": ("t,gx,gy,gz,ax,ay,az", lambda k: f"{k * 0.005:.3f},0.001,0.002,0.003,0.1,0.2,9.8", "nan,0,0,0,0,0,9.8"),
+    "generic-csv": ("time_s,gyro_x,gyro_y,gyro_z", lambda k: f"{k * 0.005:.3f},0.001,0.002,0.003", "nan,0,0,0"),
+    "euroc": ("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+              "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]",
+              lambda k: f"{1_000_000 + 5_000_000 * k},0.001,0.002,0.003,0.1,0.2,9.8", None),
+}
+
+
+def _file(tmp_path, fmt, fault, *, crlf, seed):
+    """A file with blank lines here and there and a bad time; its true line. With ``crlf`` every
+    line ends in "\\r\\n"; else in "\\n", some blank ones in "\\r\\n" (a file edited on two systems)."""
+    head, row, nan_row = FORMATS[fmt]
+    rng = np.random.default_rng(seed)
+    n = 40_000
+    lines = [head] + [row(k) for k in range(n)]
+    bad = int(rng.integers(n // 2, n))  # the row that goes wrong (index into lines)
+    lines[bad] = row(bad - 3) if fault == "backwards" else nan_row
+    for at in sorted(rng.integers(2, bad, 25), reverse=True):  # blank lines before it
+        lines.insert(int(at), "\r" if not crlf and at % 2 else "")
+    true_line = next(i for i in range(len(lines) - 1, 0, -1) if lines[i] in (row(bad - 3), nan_row)) + 1
+    path = tmp_path / f"{fmt}-{fault}-{seed}.csv"
+    path.write_bytes(("\r\n" if crlf else "\n").join(lines).encode() + b"\n")
+    return path, true_line
+
+
+@pytest.mark.parametrize("crlf", [False, True])
+@pytest.mark.parametrize("fmt,fault", [(f, x) for f in FORMATS for x in ("backwards", "nan")
+                                       if x != "nan" or FORMATS[f][2] is not None])  # EuRoC's times: integers
+def test_a_bad_time_after_blank_lines_names_its_own_line(tmp_path, fmt, fault, crlf):
+    path, line = _file(tmp_path, fmt, fault, crlf=crlf, seed=len(fmt) + 7 * crlf)
+    with pytest.raises(InputError) as whole:
+        io.read(path)
+    assert whole.value.line == line, str(whole.value)
+    if fmt == "euroc":
+        return
+    import imunoise.analysis.io._fastcsv as fc
+    from imunoise.analysis.io.chunks import open_chunks
+
+    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 16  # the fault several pieces in
+    try:
+        with pytest.raises(InputError) as blocks:
+            list(open_chunks(path)())
+    finally:
+        fc.PIECE_BYTES = old
+    assert blocks.value.line == line and str(blocks.value) == str(whole.value)
+
+
+def test_data_lines_against_a_plain_count():
+    """Random files of blank, "\\r"-only and data lines, scanned in slices of every size."""
+    rng = np.random.default_rng(5)
+    for _ in range(1500):
+        parts = rng.choice([b"", b"\r", b"1,2", b"3", b"4,5\r"], size=int(rng.integers(0, 25))).tolist()
+        text = b"\n".join(parts) + (b"\n" if rng.random() < 0.5 else b"")
+        skip = int(rng.integers(0, 3))
+        data = [i + 1 for i, ln in enumerate(text.split(b"\n")[: len(parts)]) if i >= skip and ln not in (b"", b"\r")]
+        for row in range(len(data) + 2):
+            got = _data_line(text, skip, row, step=int(rng.integers(1, 9)))
+            assert got == (data[row] if row < len(data) else None), (text, skip, row)
