@@ -247,14 +247,16 @@ def _merged(run, files, columns, want):
 
 
 def _sorted(b: dict) -> dict:
-    """A block by time, then by the channels' values (a stable sort, as ``np.lexsort`` in
-    :func:`imunoise.analysis.io.rundir.read`), without the rows that repeat the one before it in
-    time and every value (a sample written twice)."""
+    """A block by time, then by the channels' values (:func:`imunoise.analysis.io.rundir.sort_order`,
+    as the whole-run reader sorts), without the rows that repeat the one before it in time and
+    every value (a sample written twice)."""
+    from imunoise.analysis.io.rundir import sort_order
+
     t = b["t"]
     if np.all(np.diff(t) > 0):
         return b
     data = np.column_stack([b[c] for c in CHANNELS])
-    order = np.lexsort(tuple(data[:, j] for j in range(data.shape[1] - 1, -1, -1)) + (t,))
+    order = sort_order(t, data)
     t, data = t[order], data[order]
     keep = np.concatenate(([True], ~((np.diff(t) == 0) & np.all(data[1:] == data[:-1], axis=1))))
     return {c: v[order][keep] for c, v in b.items()}

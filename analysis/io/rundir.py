@@ -151,6 +151,28 @@ def footers(files) -> tuple[list, list]:
     return found, skipped
 
 
+def sort_order(t: np.ndarray, data: np.ndarray) -> np.ndarray:
+    """The order of the rows by time, then by the channels' values in column order, rows equal in
+    all of them kept in the order given: ``np.lexsort((data[:, -1], ..., data[:, 0], t))``.
+
+    Computed as a stable sort by time alone, near-linear where the rows are a few runs already in
+    order (a run's data files), then a lexsort of only the rows that share a time: 0.5 s against
+    45 s for 2.2e7 rows in six overlapping files. (A NaN time sorts last either way; the rows with
+    one are not ordered by their values, and the reader refuses them.)"""
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    eq = ts[1:] == ts[:-1]
+    if eq.any():
+        tied = np.zeros(len(ts), dtype=bool)
+        tied[1:] |= eq
+        tied[:-1] |= eq
+        sub = np.flatnonzero(tied)  # runs of equal times, each in the order given
+        rows = order[sub]
+        inner = np.lexsort(tuple(data[rows, j] for j in range(data.shape[1] - 1, -1, -1)) + (ts[sub],))
+        order[sub] = rows[inner]
+    return order
+
+
 def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     """Read every sample of a run directory.
 
@@ -235,7 +257,7 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
             meta[c] = out[c]
     if n > 1 and not np.all(np.diff(t) > 0):
         # by time, then by the values, so that a sample written twice sits next to its copy
-        order = np.lexsort(tuple(data[:, j] for j in range(data.shape[1] - 1, -1, -1)) + (t,))
+        order = sort_order(t, data)
         t, data, temp = t[order], data[order], temp[order]
         for c in ("host_mono", "host_wall", "device_time", "counter", "segment"):
             if isinstance(meta.get(c), np.ndarray):
