@@ -15,7 +15,11 @@ is a leftover of an interrupted compaction and is skipped (its rows are in the l
 file is complete (written under a temporary dot-name, fsynced, renamed), so ``pandas.read_parquet(RUN
 + "/data")`` works too; only this reader removes such leftovers. The data files' footers are checked before the arrays
 are allocated: their row counts may not claim more than 200x the files' bytes (beyond 64 MiB)
-nor more than the memory budget (``imunoise.analysis.io._common.check_claim``).
+nor more than the memory budget (``imunoise.analysis.io._common.check_claim``). Where the times
+do not increase throughout (a file overlapping the one before, a time repeated) the rows are
+sorted by time, then by their values (:func:`sort_order`), and a row equal to the one before it in
+time and every value (written twice) is dropped; ``meta["reordered"]`` says so. The bounded-memory
+path reads a run in blocks with the same result (:mod:`imunoise.analysis.io._chunks_run`).
 """
 
 from __future__ import annotations
