@@ -268,8 +268,9 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
                 meta[c] = meta[c][order]
         # Drop exact duplicates only (a chunk present twice after an interrupted merge): same time
         # and same values. Equal times with other values are kept for the analysis checks to report.
-        same = (np.diff(t) == 0) & np.all(data[1:] == data[:-1], axis=1)
-        keep = np.concatenate(([True], ~same))
+        tied = np.flatnonzero(t[1:] == t[:-1])  # rows whose time is the one before's: only those compared
+        keep = np.ones(len(t), dtype=bool)
+        keep[tied[np.all(data[tied + 1] == data[tied], axis=1)] + 1] = False
         if not keep.all():
             t, data, temp = t[keep], data[keep], temp[keep]
             for c in ("host_mono", "host_wall", "device_time", "counter", "segment"):
