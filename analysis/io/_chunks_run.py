@@ -15,8 +15,13 @@ written twice (same time, same values), before it interpolates the temperature's
    merge reaches its first time, and a block holds every row earlier than the first time any
    open file or file still to open can give, sorted and rid of rows written twice as the whole
    run is. A second read (all columns, merged) then counts the rows and finds the temperature's
-   neighbours in that order. The memory is a batch per file open at once: two where one file
-   overlaps the next.
+   neighbours in that order. Files are opened in the order of their first times, so the memory
+   is a batch per file open at once: two where one file overlaps the next, or one spans many.
+
+A data file damaged past its footer (a page that does not decode) is read whole by the reader up
+to the damage and listed in ``meta["skipped_files"]``; where the first read (times and
+temperature only) does not meet the damage, the blocks meet it later and say so (InputError: read
+the run in memory, or move the file aside), instead of giving other rows than the reader.
 
 ``host_time`` (the receive times as arrays in ``meta``) is not for an analysis: a run read with it
 is read whole.
@@ -81,8 +86,9 @@ def run_dir(path, opts):
         starts.append(pos)
         for b in _batches(run, fl, ("t", "temp"), want):
             t = b["t"]
-            if np.isnan(t).any():  # the whole-run reader refuses it, with the sample's number
-                raise InputError(run, "a time in the run is not a number: the reader sorts such a run to refuse it")
+            if not np.isfinite(t).all():  # the whole-run reader refuses it, with the sample's number
+                raise InputError(run, "a time in the run is not a finite number: the reader sorts such a run to "
+                                      "refuse it")
             if len(t):
                 step = np.diff(t)
                 if (fl.rows and t[0] < fl.last) or np.any(step < 0):
@@ -194,55 +200,61 @@ def _batches(run, fl: _File, columns, want):
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 - ArrowException, OSError: a file damaged past its footer
-        raise InputError(run, f"data file {fl.path.name} does not read in blocks ({' '.join(str(e).split())[:150]}): "
-                              "read whole") from None
+        raise InputError(run, f"data file {fl.path.name} is damaged past its footer ({' '.join(str(e).split())[:150]}): "
+                              "read whole, the run keeps its rows before the damage (a larger --memory-limit), or "
+                              "move the file out of the run's data directory") from None
 
 
 def _merged(run, files, columns, want):
     """The rows of ``files`` (each with its times not decreasing) in the whole-run reader's order:
     by time, then by the values of the channels in order, rows of equal time and values once (the
     first in the files' order), as ``{column: array}`` blocks (module docstring, 3)."""
-    first = np.array([fl.first for fl in files], dtype=np.float64)
-    to_open = np.minimum.accumulate(first[::-1])[::-1]  # the earliest time a file not yet opened holds
-    streams = []  # [batches, pending rows {column: array}, done], in the files' order
+    import bisect
+
+    # files opened in the order of their first times (a file that spans the run is open beside
+    # one other at a time, however many it spans), the open ones kept in the files' order: rows
+    # of equal time and values go out in that order, as the reader's stable sort keeps them
+    opening = sorted(range(len(files)), key=lambda i: (files[i].first, i))
+    streams = []  # [file index, batches, pending rows {column: array}, done], by file index
     nxt = 0
 
     def load(s) -> None:
         try:
-            b = next(s[0])
+            b = next(s[1])
         except StopIteration:
-            s[2] = True
+            s[3] = True
             return
-        if len(s[1]["t"]) and len(b["t"]) and b["t"][0] < s[1]["t"][-1]:
+        if len(s[2]["t"]) and len(b["t"]) and b["t"][0] < s[2]["t"][-1]:
             raise InputError(run, "the run's data files changed while it was read")
-        s[1] = {k: np.concatenate([s[1][k], b[k]]) for k in b}
+        s[2] = {k: np.concatenate([s[2][k], b[k]]) for k in b}
 
     empty = {c: np.empty(0) for c in columns}
     while True:
         for s in streams:
-            while not s[2] and not len(s[1]["t"]):
+            while not s[3] and not len(s[2]["t"]):
                 load(s)
-        streams = [s for s in streams if len(s[1]["t"]) or not s[2]]
-        open_at = to_open[nxt] if nxt < len(files) else np.inf
-        stream_at = min((s[1]["t"][-1] for s in streams if not s[2]), default=np.inf)
+        streams = [s for s in streams if len(s[2]["t"]) or not s[3]]
+        open_at = files[opening[nxt]].first if nxt < len(files) else np.inf
+        stream_at = min((s[2]["t"][-1] for s in streams if not s[3]), default=np.inf)
         if nxt < len(files) and open_at <= stream_at:  # a file that may hold rows before any pending
-            streams.append([_batches(run, files[nxt], columns, want), dict(empty), False])
+            i = opening[nxt]
+            bisect.insort(streams, [i, _batches(run, files[i], columns, want), dict(empty), False], key=lambda s: s[0])
             nxt += 1
             continue
         bound = min(open_at, stream_at)
         parts = []
         for s in streams:
-            k = len(s[1]["t"]) if bound == np.inf else int(np.searchsorted(s[1]["t"], bound, side="left"))
+            k = len(s[2]["t"]) if bound == np.inf else int(np.searchsorted(s[2]["t"], bound, side="left"))
             if k:
-                parts.append({c: v[:k] for c, v in s[1].items()})
-                s[1] = {c: v[k:] for c, v in s[1].items()}
+                parts.append({c: v[:k] for c, v in s[2].items()})
+                s[2] = {c: v[k:] for c, v in s[2].items()}
         if parts:
             yield _sorted({c: np.concatenate([p[c] for p in parts]) for c in columns})
             continue
         if bound == np.inf:
             return
         for s in streams:  # every pending row is at the bound: more of the files that set it
-            if not s[2] and s[1]["t"][-1] == bound:
+            if not s[3] and s[2]["t"][-1] == bound:
                 load(s)
 
 

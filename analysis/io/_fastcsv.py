@@ -236,25 +236,42 @@ def data_lines(path, skip_lines: int):
 
 
 def _data_line(mm, skip_lines: int, row: int, step: int = 16 << 20) -> int | None:
+    # Rows are what Arrow's parser makes of the text after the skipped lines: lines ending in
+    # "\n", "\r\n" or a "\r" alone ("\r\r\n" is two empty lines), the empty ones skipped. A row's
+    # line is counted in "\n" as grep -n, sed and editors reading Unix or DOS text count it.
     size = len(mm)
-    line, start, left = 1, 0, row  # the line that begins at byte ``start``; data rows still to pass
-    for a in range(0, size, step):
-        buf = np.frombuffer(mm[a:min(size, a + step)], dtype=np.uint8)
-        rel = np.flatnonzero(buf == 10)  # the newlines of this slice
+    start = 0
+    for _ in range(skip_lines):
+        j = mm.find(b"\n", start)
+        if j < 0:
+            return None
+        start = j + 1
+    base = before = skip_lines  # "\n" before the slice; before the line that begins at ``start``
+    left = row  # rows still to pass
+    for a in range(start, size, step):
+        b = min(size, a + step)
+        buf = np.frombuffer(mm[a:min(size, b + 1)], dtype=np.uint8)  # a byte more: is a "\r" a "\r\n"?
+        nxt = buf[1:] if b < size else np.append(buf[1:], np.uint8(0))
+        buf = buf[:b - a]
+        nl, cr = buf == 10, buf == 13
+        crlf = cr & (nxt == 10)  # the "\r" of a "\r\n": part of the end at its "\n"
+        rel = np.flatnonzero(nl | (cr & ~crlf))  # where each line ends
         if not rel.size:
             continue
+        cnl = np.cumsum(nl)  # "\n" up to and including each byte of the slice
         ends = rel + a
         starts = np.concatenate(([start], ends[:-1] + 1))
-        lines = line + np.arange(ends.size)
-        before = np.where(rel > 0, buf[np.maximum(rel - 1, 0)], mm[a - 1] if a else 0)  # the byte before each
-        width = ends - starts - ((before == 13) & (ends > starts))  # "\r\n": a line of only "\r" is empty too
-        count = np.cumsum((lines > skip_lines) & (width > 0))
+        nl_before = np.concatenate(([before], base + cnl[rel[:-1]]))
+        in_crlf = np.where(rel > 0, crlf[np.maximum(rel - 1, 0)], a > start and mm[a - 1] == 13)
+        width = ends - starts - (nl[rel] & in_crlf)
+        count = np.cumsum(width > 0)
         if count[-1] > left:
-            return int(lines[np.searchsorted(count, left + 1)])
+            return int(nl_before[np.searchsorted(count, left + 1)]) + 1
         left -= int(count[-1])
-        line, start = int(lines[-1]) + 1, int(ends[-1]) + 1
-    if left == 0 and start < size and line > skip_lines and mm[start:size].rstrip(b"\r"):
-        return line  # the last line, without a newline
+        start, before = int(ends[-1]) + 1, base + int(cnl[rel[-1]])
+        base += int(cnl[-1])
+    if left == 0 and start < size:
+        return before + 1  # the last line, without an end (not empty, or it would hold no row)
     return None
 
 

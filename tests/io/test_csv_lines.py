@@ -63,14 +63,49 @@ def test_a_bad_time_after_blank_lines_names_its_own_line(tmp_path, fmt, fault, c
     assert blocks.value.line == line and str(blocks.value) == str(whole.value)
 
 
+def _reference(text: bytes, skip: int, row: int):
+    """The line (counted in "\\n") of data row ``row``: Arrow's lines after ``skip`` "\\n"-lines
+    end in "\\n", "\\r\\n" or a lone "\\r", and the empty ones hold no row."""
+    import re
+
+    pos = 0
+    for _ in range(skip):
+        j = text.find(b"\n", pos)
+        if j < 0:
+            return None
+        pos = j + 1
+    k = 0
+    for m in re.finditer(rb"([^\r\n]*)(\r\n|\n|\r|$)", text[pos:]):
+        if m.group(1):
+            if k == row:
+                return text[:pos + m.start()].count(b"\n") + 1
+            k += 1
+        if m.end() == len(text) - pos:
+            break
+    return None
+
+
 def test_data_lines_against_a_plain_count():
-    """Random files of blank, "\\r"-only and data lines, scanned in slices of every size."""
+    """Random files of blank, "\\r"-only, "\\r\\r" and data lines, scanned in slices of every size."""
     rng = np.random.default_rng(5)
-    for _ in range(1500):
-        parts = rng.choice([b"", b"\r", b"1,2", b"3", b"4,5\r"], size=int(rng.integers(0, 25))).tolist()
-        text = b"\n".join(parts) + (b"\n" if rng.random() < 0.5 else b"")
+    for _ in range(3000):
+        parts = rng.choice([b"", b"\r", b"\r\r", b"1,2", b"3", b"4,5\r", b"6\r7"], size=int(rng.integers(0, 25))).tolist()
+        text = b"\n".join(parts) + [b"", b"\n", b"\r", b"\r\n"][int(rng.integers(0, 4))]
         skip = int(rng.integers(0, 3))
-        data = [i + 1 for i, ln in enumerate(text.split(b"\n")[: len(parts)]) if i >= skip and ln not in (b"", b"\r")]
-        for row in range(len(data) + 2):
+        for row in range(len(parts) + 3):
             got = _data_line(text, skip, row, step=int(rng.integers(1, 9)))
-            assert got == (data[row] if row < len(data) else None), (text, skip, row)
+            assert got == _reference(text, skip, row), (text, skip, row)
+
+
+def test_the_rows_are_arrows_rows():
+    """The reference's rows are the rows Arrow's parser reads (its line ends, its empty lines)."""
+    import io as _io
+
+    import pyarrow.csv as pacsv
+
+    for text in (b"a\n1\n\r\r\n2\n", b"a\n1\r2\n\n3", b"a\r\n1\r\n\r\n\r2\r\n", b"a\n1\n\r\n\n2\r"):
+        rows = pacsv.read_csv(_io.BytesIO(text)).column(0).to_pylist()
+        k = 0
+        while _reference(text, 1, k) is not None:
+            k += 1
+        assert len(rows) == k, (text, rows)

@@ -503,6 +503,62 @@ def test_a_run_merged_in_blocks_is_the_run_the_reader_sorts(tmp_path, monkeypatc
         assert starts[0] == 0  # a merged run is read from its start
 
 
+def test_a_merged_run_holds_a_batch_per_file_it_needs_open(tmp_path, monkeypatch):
+    """A file that spans the run (written last, a row in each other file's span) is open beside
+    one other at a time: the merge's memory does not grow with the files it spans."""
+    import json
+    import tracemalloc
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io import _chunks_run
+    from imunoise.analysis.io.chunks import open_chunks
+    from imunoise.analysis.io.rundir import chunk_name
+
+    batch = 1 << 12
+    monkeypatch.setattr(_chunks_run, "BATCH_ROWS", batch)
+    rng = np.random.default_rng(4)
+    peaks = {}
+    for files in (5, 40):
+        per = 4 * batch
+        t = np.arange(files * per) * 0.001
+        data = rng.normal(size=(len(t), 6))
+        run = tmp_path / f"run{files}"
+        (run / "data").mkdir(parents=True)
+        (run / "manifest.json").write_text(json.dumps({"schema": "imunoise.run/1"}))
+        spans = [slice(i * per, (i + 1) * per) for i in range(files)] + [slice(None, None, per)]
+        for k, sl in enumerate(spans):
+            pq.write_table(pa.table({"t": t[sl], **{c: data[sl, j] for j, c in enumerate(SIX)}}),
+                           run / "data" / chunk_name(10 * k, 10 * k + 9), row_group_size=batch)
+        c = open_chunks(run, "rundir")
+        tracemalloc.start()
+        assert sum(len(b) for b in c()) == len(t)  # the spanning file's rows are written twice: dropped
+        peaks[files] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+    assert peaks[40] < 1.5 * peaks[5], peaks  # (a batch is 0.26 MB; opened in the files' order, 40 files took 13 MB)
+
+
+def test_a_run_with_a_time_that_is_not_finite_is_refused_as_the_reader_refuses_it(messy_recording, tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.pipeline import analyze_path
+
+    for where, value in ((-1, np.inf), (0, -np.inf), (500, np.nan)):
+        run = _run_dir(tmp_path / f"r{where}{value}", messy_recording, 2)
+        f = sorted((run / "data").iterdir())[1 if where == -1 else 0]
+        tab = pq.read_table(f)
+        t = tab.column("t").to_numpy().copy()
+        t[where] = value
+        pq.write_table(tab.set_column(0, "t", pa.array(t)), f)
+        with pytest.raises(ImunoiseError) as mem:
+            analyze_path(str(run), memory_limit="64G")
+        with pytest.raises(ImunoiseError) as blk:
+            analyze_path(str(run), memory_limit=1)
+        assert str(blk.value) == str(mem.value) and "time is not a finite number" in str(mem.value)
+
+
 def test_a_run_read_in_blocks_says_when_it_is_read_whole(messy_recording, tmp_path):
     """What the blocks cannot give as the reader does: host_time (arrays in meta), and a data file
     whose times go back within it (the merge takes each file in order)."""
