@@ -578,16 +578,8 @@ def _analyze_path(path, format, io, ropts, progress, calibration, options):
     chunked, engine = _chunked_path(path, format, io, ropts, options)
     sub = None if progress is None else (lambda frac, msg: progress(0.05 + 0.95 * frac, msg))
     if chunked is not None:
-        if calibration is not None:
-            chunked = _calibrated(chunked, calibration)
         thermal = options.pop("by_temperature", None)
-        if thermal is not None:  # per temperature, in blocks too (imunoise.thermal/1)
-            from imunoise.analysis.thermal_blocks import analyze_by_temperature_blocks
-
-            doc = analyze_by_temperature_blocks(chunked, memory_limit=engine["memory_limit_bytes"], progress=sub,
-                                                **thermal, **options)
-        else:
-            doc = analyze_chunked(chunked, progress=sub, **options)
+        doc = _analyze_blocks(chunked, calibration, thermal, engine, sub, options)
         if not doc.get("source"):
             doc["source"] = str(path)
     else:
@@ -596,6 +588,27 @@ def _analyze_path(path, format, io, ropts, progress, calibration, options):
         doc["calibration"] = str(calibration)
     doc["engine"] = engine
     return doc
+
+
+def _analyze_blocks(chunked, calibration, thermal, engine, sub, options):
+    """The analysis of a recording in blocks; again from its start where a run directory's data
+    file turns out damaged past its footer in a column the first reads did not decode (the
+    reader keeps that file's rows before the damage: :class:`imunoise.analysis.io._chunks_run.Damaged`)."""
+    from imunoise.analysis.io._chunks_run import Damaged
+
+    while True:
+        blocks = chunked if calibration is None else _calibrated(chunked, calibration)
+        try:
+            if thermal is not None:  # per temperature, in blocks too (imunoise.thermal/1)
+                from imunoise.analysis.thermal_blocks import analyze_by_temperature_blocks
+
+                return analyze_by_temperature_blocks(blocks, memory_limit=engine["memory_limit_bytes"], progress=sub,
+                                                     **thermal, **dict(options))
+            return analyze_chunked(blocks, progress=sub, **dict(options))
+        except Damaged as e:
+            if e.reopen is None:
+                raise
+            chunked = e.reopen()
 
 
 def _analyze_path_memory(path, format, io, ropts, sub, calibration, options):

@@ -18,10 +18,12 @@ written twice (same time, same values), before it interpolates the temperature's
    neighbours in that order. Files are opened in the order of their first times, so the memory
    is a batch per file open at once: two where one file overlaps the next, or one spans many.
 
-A data file damaged past its footer (a page that does not decode) is read whole by the reader up
-to the damage and listed in ``meta["skipped_files"]``; where the first read (times and
-temperature only) does not meet the damage, the blocks meet it later and say so (InputError: read
-the run in memory, or move the file aside), instead of giving other rows than the reader.
+A data file damaged past its footer (a page that does not decode) is read by the reader up to
+the batch the damage is in (its batches are :data:`imunoise.analysis.io.rundir.BATCH_ROWS` rows,
+the same here) and listed in ``meta["skipped_files"]``. In blocks, damage met by the reads made
+at the start is read round the same way at once; damage in a column those reads do not decode (a
+channel) is met in a later read, which raises :class:`Damaged`: the pipeline opens the run again
+with that file read as far (:meth:`Damaged.reopen`) and starts its analysis again.
 
 ``host_time`` (the receive times as arrays in ``meta``) is not for an analysis: a run read with it
 is read whole.
@@ -37,8 +39,17 @@ import numpy as np
 from imunoise.analysis.errors import InputError
 from imunoise.analysis.types import CHANNELS, Recording
 
-#: rows per batch read from a data file (pyarrow's ``iter_batches``), as the whole-run reader reads
-BATCH_ROWS = 1 << 18
+
+
+class Damaged(InputError):
+    """A data file that does not decode past its footer, met in a block: the whole-run reader keeps
+    its batches before the damage and lists it in ``skipped_files``. :meth:`reopen` gives the run in
+    blocks again, that file read as far (an analysis started on the blocks is started again)."""
+
+    def __init__(self, run, fl, batches: int, problem: str):
+        super().__init__(run, f"data file {fl.path.name} is damaged past its footer ({problem[:150]})")
+        self.file, self.batches, self.problem = fl.path, batches, problem
+        self.reopen = None  # set by run_dir: () -> Chunked
 
 
 @dataclass
@@ -50,15 +61,15 @@ class _File:
     first: float = np.inf  # its smallest time kept
     last: float = -np.inf  # its last time kept
     sorted: bool = True  # times do not decrease within it
+    stop: int | None = None  # batches to read of a damaged file (as many as decode), None: all
 
 
 def run_dir(path, opts):
     """:class:`~imunoise.analysis.io.chunks.Chunked` blocks of a run directory (module docstring)."""
     from imunoise.analysis.io import rundir
     from imunoise.analysis.io._common import check_claim
-    from imunoise.analysis.io.chunks import Chunked, interp_across
 
-    extra = {k for k, v in opts.items() if k not in ("progress", "segments") and v not in (None, False)}
+    extra = {k for k, v in opts.items() if k not in ("progress", "segments", "_damaged") and v not in (None, False)}
     if extra:
         raise InputError(path, f"a run directory is read in blocks without the reader's options {', '.join(sorted(extra))} "
                                "(given): read whole")
@@ -74,7 +85,20 @@ def run_dir(path, opts):
     footer_rows = sum(md.num_rows for _f, md, _have in found)
     check_claim(run, f"{footer_rows} rows in {len(usable)} data file(s)", footer_rows * 8 * 10,
                 sum(fl.path.stat().st_size for fl in usable), budget=float("inf"))
+    damaged = dict(opts.get("_damaged") or {})  # file -> (batches read, problem): met before, read as far
+    for fl in usable:
+        fl.stop = damaged.get(fl.path, (None,))[0]
+    try:
+        return _open(path, run, man, files, usable, skipped, want, damaged)
+    except Damaged as e:  # in the reads made here: again, that file read as far as it goes
+        return run_dir(path, {**opts, "_damaged": {**damaged, e.file: (e.batches, e.problem)}})
+
+
+def _open(path, run, man, files, usable, skipped, want, damaged):
+    from imunoise.analysis.io.chunks import Chunked, interp_across
+
     meta = {k: v for k, v in man.items() if k != "schema"}
+    skipped = skipped + [{"file": fl.path.name, "problem": damaged[fl.path][1]} for fl in usable if fl.path in damaged]
     meta.update({"run_dir": str(run), "manifest_schema": man.get("schema"), "skipped_files": skipped,
                  "data_files": len(files)})
 
@@ -163,7 +187,18 @@ def run_dir(path, opts):
         if pos != rows:
             raise changed
 
-    return Chunked.numbered(str(path), "rundir", tuple(CHANNELS), int(rows), in_order if increasing else merged)
+    def reopening(read):
+        def from_row(row):
+            try:
+                yield from read(row)
+            except Damaged as e:  # past the reads made at the start (a column they do not read)
+                more = {**damaged, e.file: (e.batches, e.problem)}
+                e.reopen = lambda: run_dir(path, {"segments": want, "_damaged": more})
+                raise
+        return from_row
+
+    return Chunked.numbered(str(path), "rundir", tuple(CHANNELS), int(rows),
+                            reopening(in_order if increasing else merged))
 
 
 def _temp_ends(tp, pos, firsts, lasts) -> None:
@@ -176,17 +211,22 @@ def _temp_ends(tp, pos, firsts, lasts) -> None:
 def _batches(run, fl: _File, columns, want):
     """A data file's batches as ``{column: float64 array}`` (``temp`` NaN where the file has none),
     the segments asked for kept as the whole-run reader keeps them (a file without a segment
-    column then gives nothing). InputError if the file does not read: the run is then read whole,
-    and that reader says what it does with such a file."""
+    column then gives nothing), as many as the reader reads of a damaged file (``fl.stop``).
+    :class:`Damaged` where a batch does not decode."""
     import pyarrow.parquet as pq
+
+    from imunoise.analysis.io.rundir import BATCH_ROWS  # the reader's own batches
 
     if want is not None and not fl.segment:
         return
     cols = [c for c in columns if c != "temp" or fl.temp] + (["segment"] if want is not None else [])
+    k = 0
     try:
+        if fl.stop == 0:
+            return
         pf = pq.ParquetFile(fl.path)
-        batches = pf.iter_batches(batch_size=BATCH_ROWS, columns=cols)
-        for b in batches:
+        for b in pf.iter_batches(batch_size=BATCH_ROWS, columns=cols):
+            k += 1
             arrs = {name: b.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(cols)}
             if want is not None:
                 mask = np.isin(arrs.pop("segment"), want)
@@ -197,12 +237,12 @@ def _batches(run, fl: _File, columns, want):
             if "temp" in columns and "temp" not in out:
                 out["temp"] = np.full(len(out["t"]), np.nan)
             yield out
+            if fl.stop is not None and k >= fl.stop:
+                return
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 - ArrowException, OSError: a file damaged past its footer
-        raise InputError(run, f"data file {fl.path.name} is damaged past its footer ({' '.join(str(e).split())[:150]}): "
-                              "read whole, the run keeps its rows before the damage (a larger --memory-limit), or "
-                              "move the file out of the run's data directory") from None
+        raise Damaged(run, fl, k, " ".join(str(e).split())[:200]) from None  # k batches decoded before
 
 
 def _merged(run, files, columns, want):

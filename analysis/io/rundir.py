@@ -40,6 +40,9 @@ DATA_DIR = "data"
 EVENTS = "events.jsonl"
 #: columns of every data file, in order
 COLUMNS = ("t",) + CHANNELS + ("temp", "device_time", "counter", "host_mono", "host_wall", "segment")
+#: rows per batch read from a data file; the reader in blocks reads the same batches (so that a
+#: damaged file gives both its batches before the damage, :mod:`imunoise.analysis.io._chunks_run`)
+BATCH_ROWS = 1 << 18
 _NAME_RE = re.compile(r"^(\d{10})-(\d{10})\.parquet$")
 
 
@@ -225,7 +228,7 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     for f, present in usable:
         try:
             pf = pq.ParquetFile(f)
-            for batch in pf.iter_batches(batch_size=1 << 18, columns=present):
+            for batch in pf.iter_batches(batch_size=BATCH_ROWS, columns=present):
                 arrs = {name: batch.column(i).to_numpy(zero_copy_only=False) for i, name in enumerate(present)}
                 if want is not None:
                     seg = arrs.get("segment")

@@ -482,10 +482,10 @@ def _random_run(root, seed):
 def test_a_run_merged_in_blocks_is_the_run_the_reader_sorts(tmp_path, monkeypatch, seed):
     """Block by block, the rows rundir.read gives (sorted, rows written twice dropped, the
     temperature interpolated), exactly, for batches much smaller than the files."""
-    from imunoise.analysis.io import _chunks_run, rundir
+    from imunoise.analysis.io import rundir
     from imunoise.analysis.io.chunks import open_chunks
 
-    monkeypatch.setattr(_chunks_run, "BATCH_ROWS", 128 + 37 * seed)
+    monkeypatch.setattr(rundir, "BATCH_ROWS", 128 + 37 * seed)  # both readers' batches
     run = _random_run(tmp_path, seed)
     for segments in (None, "1", "0,1"):
         whole = rundir.read(run, segments=segments)
@@ -512,12 +512,12 @@ def test_a_merged_run_holds_a_batch_per_file_it_needs_open(tmp_path, monkeypatch
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from imunoise.analysis.io import _chunks_run
+    from imunoise.analysis.io import rundir
     from imunoise.analysis.io.chunks import open_chunks
     from imunoise.analysis.io.rundir import chunk_name
 
     batch = 1 << 12
-    monkeypatch.setattr(_chunks_run, "BATCH_ROWS", batch)
+    monkeypatch.setattr(rundir, "BATCH_ROWS", batch)
     rng = np.random.default_rng(4)
     peaks = {}
     for files in (5, 40):
@@ -557,6 +557,43 @@ def test_a_run_with_a_time_that_is_not_finite_is_refused_as_the_reader_refuses_i
         with pytest.raises(ImunoiseError) as blk:
             analyze_path(str(run), memory_limit=1)
         assert str(blk.value) == str(mem.value) and "time is not a finite number" in str(mem.value)
+
+
+@pytest.mark.parametrize("column", ["gx", "t"])
+def test_a_run_with_a_damaged_data_file_is_analysed_as_the_reader_reads_it(tmp_path, column):
+    """A page that does not decode (its footer intact): the reader keeps the file's batches before
+    it and lists the file. In blocks, a damaged time is met by the first read, a damaged channel
+    only in the analysis, which then starts again with that file read as far (_chunks_run.Damaged)."""
+    import pyarrow.parquet as pq
+
+    from imunoise.analysis.io import rundir
+    from imunoise.analysis.pipeline import analyze_path
+
+    rng = np.random.default_rng(79)
+    t, data, _ = _base(300_000, 200.0, 79, line=23.0)
+    t, data, _ = _messy(t, data, None, rng, gaps=6, dups=0, conflicts=0, nans=0)  # times increase throughout
+    rec = Recording(t, data, SIX, None, "", {})
+    run = _run_dir(tmp_path, rec, 3)
+    for f in sorted((run / "data").iterdir()):  # compressed pages, so that damage shows
+        pq.write_table(pq.read_table(f), f, compression="snappy", row_group_size=20_000)
+    f = sorted((run / "data").iterdir())[1]
+    md = pq.read_metadata(f)
+    col = md.row_group(3).column(md.schema.to_arrow_schema().names.index(column))
+    raw = bytearray(f.read_bytes())
+    raw[col.data_page_offset + 40:col.data_page_offset + 240] = bytes(200)
+    f.write_bytes(bytes(raw))
+    whole = rundir.read(run)
+    assert [s["file"] for s in whole.meta["skipped_files"]] == [f.name]
+    old = rundir.BATCH_ROWS
+    try:
+        rundir.BATCH_ROWS = 1 << 14  # several batches of the file decode before the damage (both readers')
+        mem = analyze_path(str(run), memory_limit="64G")
+        blk = analyze_path(str(run), memory_limit=1)
+    finally:
+        rundir.BATCH_ROWS = old
+    assert mem["engine"]["path"] == "in_memory" and blk["engine"]["path"] == "chunked"
+    assert mem["samples"] == blk["samples"] < len(rec)
+    _close(_strip(blk), _strip(mem))
 
 
 def test_a_run_read_in_blocks_says_when_it_is_read_whole(messy_recording, tmp_path):
