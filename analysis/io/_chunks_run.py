@@ -48,8 +48,11 @@ class Damaged(InputError):
 
     def __init__(self, run, fl, batches: int, problem: str):
         super().__init__(run, f"data file {fl.path.name} is damaged past its footer ({problem[:150]})")
-        self.file, self.batches, self.problem = fl.path, batches, problem
+        self.file, self.batches, self.damage = fl.path, batches, problem
         self.reopen = None  # set by run_dir: () -> Chunked
+
+    def __reduce__(self):  # across processes (a queue's worker): the InputError it also is
+        return InputError, (self.path, self.problem)
 
 
 @dataclass
@@ -91,7 +94,7 @@ def run_dir(path, opts):
     try:
         return _open(path, run, man, files, usable, skipped, want, damaged)
     except Damaged as e:  # in the reads made here: again, that file read as far as it goes
-        return run_dir(path, {**opts, "_damaged": {**damaged, e.file: (e.batches, e.problem)}})
+        return run_dir(path, {**opts, "_damaged": {**damaged, e.file: (e.batches, e.damage)}})
 
 
 def _open(path, run, man, files, usable, skipped, want, damaged):
@@ -192,7 +195,7 @@ def _open(path, run, man, files, usable, skipped, want, damaged):
             try:
                 yield from read(row)
             except Damaged as e:  # past the reads made at the start (a column they do not read)
-                more = {**damaged, e.file: (e.batches, e.problem)}
+                more = {**damaged, e.file: (e.batches, e.damage)}
                 e.reopen = lambda: run_dir(path, {"segments": want, "_damaged": more})
                 raise
         return from_row
