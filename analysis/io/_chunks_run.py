@@ -161,34 +161,27 @@ def _open(path, run, man, files, usable, skipped, want, damaged):
 
     changed = InputError(path, "the run's data files changed while it was read")
 
-    def in_order(row):
-        fk = max(0, int(np.searchsorted(starts, row, side="right")) - 1)  # the file that holds the row
-        pos = starts[fk]
-        last_t = usable[fk - 1].last if fk > 0 and pos > 0 else -np.inf
-        for fl in usable[fk:]:
-            for b in _batches(run, fl, ("t", *CHANNELS, "temp"), want):
-                t = b["t"]
-                if not len(t):
-                    continue
-                if not t[0] > last_t or not np.all(np.diff(t) > 0):
-                    raise changed
-                last_t = float(t[-1])
-                yield pos, block(pos, b)
-                pos += len(t)
-        if pos != rows:
-            raise changed
-
-    def merged(row):  # from the start: a part of the run is found by reading what comes before
-        pos, last_t = 0, -np.inf
-        for b in _merged(run, usable, ("t", *CHANNELS, "temp"), want):
+    def numbered(blocks, pos, last_t, strict):
+        for b in blocks:
             t = b["t"]
-            if not t[0] > last_t:
+            if not len(t):
+                continue
+            if not t[0] > last_t or (strict and not np.all(np.diff(t) > 0)):  # not what the first reads saw
                 raise changed
             last_t = float(t[-1])
             yield pos, block(pos, b)
             pos += len(t)
         if pos != rows:
             raise changed
+
+    def in_order(row):
+        fk = max(0, int(np.searchsorted(starts, row, side="right")) - 1)  # the file that holds the row
+        last_t = usable[fk - 1].last if fk > 0 and starts[fk] > 0 else -np.inf
+        cols = ("t", *CHANNELS, "temp")
+        return numbered((b for fl in usable[fk:] for b in _batches(run, fl, cols, want)), starts[fk], last_t, True)
+
+    def merged(row):  # from the start: a part of the run is found by reading what comes before
+        return numbered(_merged(run, usable, ("t", *CHANNELS, "temp"), want), 0, -np.inf, False)
 
     def reopening(read):
         def from_row(row):
