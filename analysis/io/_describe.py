@@ -15,8 +15,10 @@ large and whose parts can be read alone:
 * run directories: every data file's footer (rows, columns) and the times of the first and the
   last row groups (a run of many hours is not read back whole when it ends);
 
-Other formats are read whole: NumPy files are memory-mapped, and the IMU samples of a bag or a
-flight log are a small part of it. For a described-from-parts file, ``duration_s`` is samples /
+* ``.npy``: every time checked a block at a time by the reader in blocks, the first and last
+  blocks converted (a float32 or non-SI file is not copied whole).
+
+Other formats are read whole: the IMU samples of a bag or a flight log are a small part of it. For a described-from-parts file, ``duration_s`` is samples /
 rate (a gap in the middle is found by the analysis, which reads everything) and
 ``"validated"`` says which parts were read.
 """
@@ -70,7 +72,39 @@ def describe(path, format: str | None = None, *, full_read_bytes: int = FULL_REA
         return _parquet(p, options)
     if size > full_read_bytes and fmt in _TEXT:
         return _text(p, fmt, options)
+    if size > full_read_bytes and fmt == "npy":
+        return _npy(p, options)
     return _summary(io.read(p, fmt, **options), fmt, "all")
+
+
+def _npy(p: Path, options: dict) -> dict:
+    """A large ``.npy`` through the reader in blocks (:mod:`imunoise.analysis.io.chunks`): every
+    time checked a block at a time, the map's pages dropped as it goes, the first and last blocks
+    converted as the reader converts the whole (float64, the units given), so that a float32 or
+    non-SI file is not copied whole to be described."""
+    from imunoise.analysis.io.chunks import open_chunks
+
+    import dataclasses
+
+    import numpy as np
+
+    c = open_chunks(p, "npy", **options)
+    head = []  # the blocks that hold the first 10^6 intervals, whence the whole file's rate
+    for b in c():
+        head.append(b)
+        if sum(len(x) for x in head) > 1_000_000:
+            break
+    first = head[0] if len(head) == 1 else dataclasses.replace(
+        head[0], t=np.concatenate([b.t for b in head]), data=np.concatenate([b.data for b in head]),
+        temp=None if head[0].temp is None else np.concatenate([b.temp for b in head]))
+    last = first
+    for _pos, last in c.starting_at(c.rows - 1):
+        pass
+    rate = first.rate_hz
+    out = _summary(first, "npy", "all times, in blocks", samples=c.rows)
+    if c.rows > 1:  # the span as Recording.duration_s gives it for the whole file
+        out["duration_s"] = float(last.t[-1] - first.t[0]) + (1.0 / rate if rate == rate and rate > 0 else 0.0)
+    return out
 
 
 def _parquet(p: Path, options: dict) -> dict:

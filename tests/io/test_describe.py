@@ -83,9 +83,34 @@ def test_generic_csv_options_reach_both_parts(tmp_path, rec, monkeypatch):
         io.describe(p, "generic-csv", full_read_bytes=0, gyro_units="deg/s")
 
 
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_npy_in_blocks_says_what_the_whole_read_says(tmp_path, rec, monkeypatch, dtype):
+    """Every time checked a block at a time, the same summary; a float32 file in ms and deg/s
+    converted a block at a time, not copied whole; a time going back found in any block."""
+    from imunoise.analysis.io import chunks
+
+    monkeypatch.setattr(chunks, "NPY_BLOCK_ROWS", 1 << 14)  # several blocks
+    p = tmp_path / f"r-{dtype}.npy"
+    arr = np.column_stack([rec.t * 1e3, np.degrees(rec.data[:, :3]), rec.data[:, 3:]]).astype(dtype)
+    np.save(p, arr)
+    opts = {"time_unit": "ms", "gyro_unit": "deg/s"}
+    whole, parts = both(p, **opts)
+    assert whole["validated"] == "all" and parts["validated"] == "all times, in blocks"
+    assert {k: v for k, v in parts.items() if k != "validated"} == {k: v for k, v in whole.items() if k != "validated"}
+    arr[100_000, 0] = arr[99_998, 0]  # a time going back, far into the file
+    np.save(p, arr)
+    with pytest.raises(InputError) as w:
+        io.describe(p, **opts)
+    with pytest.raises(InputError) as b:
+        io.describe(p, full_read_bytes=0, **opts)
+    assert str(b.value) == str(w.value) and "sample 100000" in str(w.value)
+
+
 def test_small_or_other_formats_are_read_whole(tmp_path, rec):
-    p = tmp_path / "r.npy"
-    io.write(rec, p)
+    from imunoise.analysis.io import npz
+
+    p = tmp_path / "r.npz"
+    npz.write(rec, p)
     d = io.describe(p, full_read_bytes=0)
     assert d["validated"] == "all" and d["samples"] == len(rec.t)
     assert np.isfinite(d["rate_hz"])
