@@ -636,7 +636,7 @@ def test_a_large_run_directory_is_described_from_its_footers(tmp_path):
 
 @pytest.mark.parametrize("bins,repeat,fmt", [("auto", False, "parquet"), ("4", False, "parquet"),
                                              ("auto", True, "parquet"), ("auto", False, "csv"),
-                                             ("auto", False, "rundir")])
+                                             ("auto", False, "rundir"), ("auto", False, "rundir-overlap")])
 def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp_path, bins, repeat, fmt):
     """A chamber run (steps and ramps; for bins=4, the ramps' bins; times repeated, each with its
     own reading, where the compensated run's interpolation gives the sample before its
@@ -660,8 +660,8 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
         temp[-2:] = np.nan
     rec = Recording(t, rec.data, rec.channels, temp, "", {})
     path = tmp_path / f"chamber.{fmt}"
-    if fmt == "rundir":  # what imunoise acquire leaves, in five data files
-        path = _run_dir(tmp_path, rec, 5, temp=temp)
+    if fmt.startswith("rundir"):  # what imunoise acquire leaves, in five data files (the last overlapping
+        path = _run_dir(tmp_path, rec, 5, temp=temp, overlap=fmt.endswith("overlap"))  # the one before: merged)
     elif fmt == "csv":  # in pieces of 1 MiB of text: segments start at their pieces
         from imunoise.analysis import io
         import imunoise.analysis.io._fastcsv as fc
@@ -673,7 +673,7 @@ def test_the_analysis_by_temperature_in_blocks_gives_the_document_read_whole(tmp
     opts = thermal.options_from(bins=bins, min_plateau_s=900.0)
     try:
         mem = analyze_path(str(path), by_temperature=opts, memory_limit="64G")
-        fits = int(budget.in_memory_bytes(len(rec), 6 if fmt == "rundir" else 2) // 2)  # the run does not fit,
+        fits = int(budget.in_memory_bytes(len(rec), 6 if fmt.startswith("rundir") else 2) // 2)  # the run does not fit,
         # a segment does
         part = analyze_path(str(path), by_temperature=opts, memory_limit=fits)
         blk = analyze_path(str(path), by_temperature=opts, memory_limit=1)
