@@ -180,6 +180,16 @@ def sort_order(t: np.ndarray, data: np.ndarray) -> np.ndarray:
     return order
 
 
+def _permuted(data: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``data[rows]`` (``rows`` a permutation, or increasing row numbers to keep) in ``data``'s own
+    buffer, a column at a time: the peak is one column more, not a second copy of the samples."""
+    if not data.flags.writeable or not data.flags.f_contiguous:
+        return data[rows]
+    for j in range(data.shape[1]):
+        data[: len(rows), j] = data[rows, j]
+    return data[: len(rows)]
+
+
 def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     """Read every sample of a run directory.
 
@@ -265,7 +275,8 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
     if n > 1 and not np.all(np.diff(t) > 0):
         # by time, then by the values, so that a sample written twice sits next to its copy
         order = sort_order(t, data)
-        t, data, temp = t[order], data[order], temp[order]
+        t, temp = t[order], temp[order]
+        data = _permuted(data, order)
         for c in ("host_mono", "host_wall", "device_time", "counter", "segment"):
             if isinstance(meta.get(c), np.ndarray):
                 meta[c] = meta[c][order]
@@ -275,7 +286,8 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
         keep = np.ones(len(t), dtype=bool)
         keep[tied[np.all(data[tied + 1] == data[tied], axis=1)] + 1] = False
         if not keep.all():
-            t, data, temp = t[keep], data[keep], temp[keep]
+            t, temp = t[keep], temp[keep]
+            data = _permuted(data, np.flatnonzero(keep))
             for c in ("host_mono", "host_wall", "device_time", "counter", "segment"):
                 if isinstance(meta.get(c), np.ndarray):
                     meta[c] = meta[c][keep]
