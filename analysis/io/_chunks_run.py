@@ -228,8 +228,8 @@ def _batches(run, fl: _File, columns, want):
                 mask = np.isin(arrs.pop("segment"), want)
                 if not mask.any():
                     continue
-                arrs = {k: v[mask] for k, v in arrs.items()}
-            out = {k: np.asarray(v, dtype=np.float64) for k, v in arrs.items()}
+                arrs = {c: v[mask] for c, v in arrs.items()}
+            out = {c: np.asarray(v, dtype=np.float64) for c, v in arrs.items()}
             if "temp" in columns and "temp" not in out:
                 out["temp"] = np.full(len(out["t"]), np.nan)
             yield out
@@ -262,7 +262,7 @@ def _merged(run, files, columns, want):
             return
         if len(s[2]["t"]) and len(b["t"]) and b["t"][0] < s[2]["t"][-1]:
             raise InputError(run, "the run's data files changed while it was read")
-        s[2] = {k: np.concatenate([s[2][k], b[k]]) for k in b}
+        s[2] = b if not len(s[2]["t"]) else {c: np.concatenate([s[2][c], b[c]]) for c in b}
 
     empty = {c: np.empty(0) for c in columns}
     while True:
