@@ -15,8 +15,11 @@ written twice (same time, same values), before it interpolates the temperature's
    merge reaches its first time, and a block holds every row earlier than the first time any
    open file or file still to open can give, sorted and rid of rows written twice as the whole
    run is. A second read (all columns, merged) then counts the rows and finds the temperature's
-   neighbours in that order. Files are opened in the order of their first times, so the memory
-   is a batch per file open at once: two where one file overlaps the next, or one spans many.
+   neighbours in that order, and where a later read may start: each place where nothing was
+   pending and the files before were all read (a part of the run, such as a temperature segment,
+   is read from the last such place before it). Files are opened in the order of their first
+   times, so the memory is a batch per file open at once: two where one file overlaps the next,
+   or one spans many.
 
 A data file damaged past its footer (a page that does not decode) is read by the reader up to
 the batch the damage is in (its batches are :data:`imunoise.analysis.io.rundir.BATCH_ROWS` rows,
@@ -135,12 +138,15 @@ def _open(path, run, man, files, usable, skipped, want, damaged):
             raise InputError(path, f"the times of data file {bad.path.name} go back within it: the reader sorts such "
                                    "a run, which needs all of it in memory")
         meta["reordered"] = True
-        # 2. the run's own order: its rows and the temperature's ends counted again, merged
-        firsts, lasts, pos = [], [], 0
-        for b in _merged(run, usable, ("t", *CHANNELS, "temp"), want):
-            _temp_ends(b["temp"], pos, firsts, lasts)
-            pos += len(b["t"])
-        rows = pos
+        # 2. the run's own order: its rows and the temperature's ends counted again, merged, and
+        # where a read may start (nothing pending, the files before all read: a part of the run
+        # read from there, not from its start)
+        firsts, lasts, at = [], [], [0, -np.inf]  # the rows so far, the last time
+        cuts = []  # (first row, files opened before it, the time before it)
+        for b in _merged(run, usable, ("t", *CHANNELS, "temp"), want, cut=lambda i: cuts.append((*at, i))):
+            _temp_ends(b["temp"], at[0], firsts, lasts)
+            at = [at[0] + len(b["t"]), float(b["t"][-1])]
+        rows = at[0]
     any_temp = bool(firsts)
 
     def block(pos, b):
@@ -180,8 +186,9 @@ def _open(path, run, man, files, usable, skipped, want, damaged):
         cols = ("t", *CHANNELS, "temp")
         return numbered((b for fl in usable[fk:] for b in _batches(run, fl, cols, want)), starts[fk], last_t, True)
 
-    def merged(row):  # from the start: a part of the run is found by reading what comes before
-        return numbered(_merged(run, usable, ("t", *CHANNELS, "temp"), want), 0, -np.inf, False)
+    def merged(row):  # from the last place before the row where nothing was pending
+        pos, last_t, opened = max((c for c in cuts if c[0] <= row), default=(0, -np.inf, 0), key=lambda c: c[0])
+        return numbered(_merged(run, usable, ("t", *CHANNELS, "temp"), want, start=opened), pos, last_t, False)
 
     def reopening(read):
         def from_row(row):
@@ -241,10 +248,12 @@ def _batches(run, fl: _File, columns, want):
         raise Damaged(run, fl, k, " ".join(str(e).split())[:200]) from None  # k batches decoded before
 
 
-def _merged(run, files, columns, want):
+def _merged(run, files, columns, want, *, start: int = 0, cut=None):
     """The rows of ``files`` (each with its times not decreasing) in the whole-run reader's order:
     by time, then by the values of the channels in order, rows of equal time and values once (the
-    first in the files' order), as ``{column: array}`` blocks (module docstring, 3)."""
+    first in the files' order), as ``{column: array}`` blocks (module docstring, 3). ``cut(i)``
+    is called where no row is pending and the files to open are the ``i``-th on in the order of
+    their first times: a merge called with ``start=i`` gives the rows from there on."""
     import bisect
 
     # files opened in the order of their first times (a file that spans the run is open beside
@@ -252,7 +261,7 @@ def _merged(run, files, columns, want):
     # of equal time and values go out in that order, as the reader's stable sort keeps them
     opening = sorted(range(len(files)), key=lambda i: (files[i].first, i))
     streams = []  # [file index, batches, pending rows {column: array}, done], by file index
-    nxt = 0
+    nxt = start
 
     def load(s) -> None:
         try:
@@ -264,6 +273,16 @@ def _merged(run, files, columns, want):
             raise InputError(run, "the run's data files changed while it was read")
         s[2] = b if not len(s[2]["t"]) else {c: np.concatenate([s[2][c], b[c]]) for c in b}
 
+    def take(bound) -> dict | None:
+        """Every pending row earlier than ``bound``, sorted as the reader sorts; None if none."""
+        parts = []
+        for s in streams:
+            k = len(s[2]["t"]) if bound == np.inf else int(np.searchsorted(s[2]["t"], bound, side="left"))
+            if k:
+                parts.append({c: v[:k] for c, v in s[2].items()})
+                s[2] = {c: v[k:] for c, v in s[2].items()}
+        return _sorted({c: np.concatenate([p[c] for p in parts]) for c in columns}) if parts else None
+
     empty = {c: np.empty(0) for c in columns}
     while True:
         for s in streams:
@@ -272,20 +291,21 @@ def _merged(run, files, columns, want):
         streams = [s for s in streams if len(s[2]["t"]) or not s[3]]
         open_at = files[opening[nxt]].first if nxt < len(files) else np.inf
         stream_at = min((s[2]["t"][-1] for s in streams if not s[3]), default=np.inf)
-        if nxt < len(files) and open_at <= stream_at:  # a file that may hold rows before any pending
+        bound = min(open_at, stream_at)
+        if nxt < len(files) and open_at <= stream_at:  # a file that may hold rows before any pending:
+            out = take(open_at)  # what no file can come before goes out first
+            if out is not None:
+                yield out
+                continue
+            if not streams and cut is not None and nxt > 0:
+                cut(nxt)  # nothing pending, the files before all read: a read may start here
             i = opening[nxt]
             bisect.insort(streams, [i, _batches(run, files[i], columns, want), dict(empty), False], key=lambda s: s[0])
             nxt += 1
             continue
-        bound = min(open_at, stream_at)
-        parts = []
-        for s in streams:
-            k = len(s[2]["t"]) if bound == np.inf else int(np.searchsorted(s[2]["t"], bound, side="left"))
-            if k:
-                parts.append({c: v[:k] for c, v in s[2].items()})
-                s[2] = {c: v[k:] for c, v in s[2].items()}
-        if parts:
-            yield _sorted({c: np.concatenate([p[c] for p in parts]) for c in columns})
+        out = take(bound)
+        if out is not None:
+            yield out
             continue
         if bound == np.inf:
             return

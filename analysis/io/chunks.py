@@ -76,7 +76,8 @@ class Chunked:
     def starting_at(self, row: int) -> Iterator[tuple[int, Recording]]:
         """``(first row, block)`` pairs, in order, from a block at or before ``row``: the block that
         holds it where the format can skip to it, else the first (a part of a run, such as a
-        temperature segment, is then read from the file's start; a run directory does)."""
+        temperature segment, is then read from the file's start). A run directory merged in
+        blocks starts at the last place before ``row`` where no file crosses into the next."""
         if self._from is not None:
             return self._from(int(row))
 

@@ -466,9 +466,11 @@ def _random_run(root, seed):
     k = int(rng.integers(3, 7))
     edges = np.sort(rng.choice(np.arange(100, len(t) - 100), size=k - 1, replace=False))
     edges = np.concatenate([[0], edges, [len(t)]])
+    while t[edges[-2]] == t[edges[-2] - 1]:  # the last file starts at a time of its own
+        edges[-2] += 1
     for i in range(k):
         a, b = int(edges[i]), int(edges[i + 1])
-        if i and rng.random() < 0.6:
+        if 0 < i < k - 1 and rng.random() < 0.6:  # (the last file never: a place a part can start from)
             a -= int(rng.integers(1, 300))  # overlaps the file before: those rows written twice
         cols = {"t": t[a:b], **{c: data[a:b, j] for j, c in enumerate(SIX)}, "segment": seg[a:b]}
         if rng.random() < 0.8:
@@ -487,6 +489,7 @@ def test_a_run_merged_in_blocks_is_the_run_the_reader_sorts(tmp_path, monkeypatc
 
     monkeypatch.setattr(rundir, "BATCH_ROWS", 128 + 37 * seed)  # both readers' batches
     run = _random_run(tmp_path, seed)
+    skipped = []
     for segments in (None, "1", "0,1"):
         whole = rundir.read(run, segments=segments)
         c = open_chunks(run, "rundir", segments=segments)
@@ -499,8 +502,17 @@ def test_a_run_merged_in_blocks_is_the_run_the_reader_sorts(tmp_path, monkeypatc
         else:
             np.testing.assert_array_equal(np.concatenate([b.temp for b in blocks]), whole.temp)
         assert blocks[0].meta.get("reordered") == whole.meta.get("reordered") is True
-        starts = [p for p, _ in c.starting_at(len(whole) // 2)]
-        assert starts[0] == 0  # a merged run is read from its start
+        for row in (0, len(whole) // 3, len(whole) // 2, len(whole) - 1):  # a part: from a place where
+            part = list(c.starting_at(row))  # nothing was pending at or before it, the rest as from the start
+            first = part[0][0]
+            assert first <= row < first + sum(len(b) for _, b in part) == len(whole)
+            assert [p for p, _ in part] == list(np.cumsum([first] + [len(b) for _, b in part[:-1]]))
+            np.testing.assert_array_equal(np.concatenate([b.t for _, b in part]), whole.t[first:])
+            np.testing.assert_array_equal(np.concatenate([b.data for _, b in part]), whole.data[first:])
+            if whole.temp is not None:
+                np.testing.assert_array_equal(np.concatenate([b.temp for _, b in part]), whole.temp[first:])
+            skipped.append(first > 0)
+    assert any(skipped)  # some of these runs' parts start past their first row (a file boundary no file crosses)
 
 
 def test_a_merged_run_holds_a_batch_per_file_it_needs_open(tmp_path, monkeypatch):
