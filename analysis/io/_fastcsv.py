@@ -325,26 +325,27 @@ def _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) -> In
     line_no = _newlines(mm, 0, a) + 1
     text = mm[a:b].decode("utf-8", errors="replace")
     ints = {c for c, t in types.items() if str(t) == "int64"}
-    for ln in text.split("\n"):
-        raw = ln.rstrip("\r")
-        if raw.strip():
-            fields = [x.strip().strip('"') for x in raw.split(delimiter)]
-            if len(fields) != len(names):
-                return InputError(path, f"expected {len(names)} values ({delimiter.join(names)}), found {len(fields)}",
-                                  line=line_no)
-            for c in wanted:
-                v = fields[index[c]]
-                if c in ints:
+    for ln in text.split("\n"):  # lines counted in "\n"; rows end where Arrow ends them
+        body = ln[:-1] if ln.endswith("\r") else ln  # the "\r" of a "\r\n"
+        for raw in body.split("\r"):  # a "\r" alone ends a row too ("\r\r\n": two empty ones)
+            if raw.strip():
+                fields = [x.strip().strip('"') for x in raw.split(delimiter)]
+                if len(fields) != len(names):
+                    return InputError(path, f"expected {len(names)} values ({delimiter.join(names)}), found {len(fields)}",
+                                      line=line_no)
+                for c in wanted:
+                    v = fields[index[c]]
+                    if c in ints:
+                        try:
+                            int(v)
+                            continue
+                        except ValueError:
+                            return InputError(path, f"not an integer: {v[:40]!r}", line=line_no, column=c)
+                    if v == "":
+                        continue  # an empty field is a missing value (NaN), reported by the analysis checks
                     try:
-                        int(v)
-                        continue
+                        float(v)
                     except ValueError:
-                        return InputError(path, f"not an integer: {v[:40]!r}", line=line_no, column=c)
-                if v == "":
-                    continue  # an empty field is a missing value (NaN), reported by the analysis checks
-                try:
-                    float(v)
-                except ValueError:
-                    return InputError(path, f"text in a number: {v[:40]!r}", line=line_no, column=c)
+                        return InputError(path, f"text in a number: {v[:40]!r}", line=line_no, column=c)
         line_no += 1
     return InputError(path, f"cannot parse as CSV: {' '.join(str(err).split())[:200]}")

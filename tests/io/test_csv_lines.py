@@ -109,3 +109,30 @@ def test_the_rows_are_arrows_rows():
         while _reference(text, 1, k) is not None:
             k += 1
         assert len(rows) == k, (text, rows)
+
+
+@pytest.mark.parametrize("fmt", ["csv", "generic-csv"])
+def test_text_in_a_number_names_its_line_past_lone_cr_line_ends(tmp_path, fmt):
+    """Rows that end in a lone "\\r" (two rows on one line as grep counts lines) and "\\r\\r\\n" blank
+    lines before a bad number: the line counted in "\\n", whole and in blocks."""
+    head, row, _ = FORMATS[fmt]
+    lines = [head] + [row(k) for k in range(30_000)]
+    lines[100] = lines[100] + "\r" + row(100)  # two rows, one line
+    lines[101:101] = ["\r", "\r"]  # "\r\r\n" twice: four empty rows to Arrow
+    bad = 20_000
+    lines[bad] = lines[bad].replace("0.001", "x1", 1)
+    path = tmp_path / "cr.csv"
+    path.write_bytes("\n".join(lines).encode() + b"\n")
+    with pytest.raises(InputError) as whole:
+        io.read(path)
+    assert whole.value.line == bad + 1 and "text in a number: 'x1'" in str(whole.value)
+    import imunoise.analysis.io._fastcsv as fc
+    from imunoise.analysis.io.chunks import open_chunks
+
+    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 16
+    try:
+        with pytest.raises(InputError) as blocks:
+            list(open_chunks(path)())
+    finally:
+        fc.PIECE_BYTES = old
+    assert str(blocks.value) == str(whole.value)
