@@ -41,26 +41,29 @@ def _file(tmp_path, fmt, fault, *, crlf, seed):
     return path, true_line
 
 
+def _error_in_blocks(path, monkeypatch) -> InputError:
+    """The error of the read in blocks, in pieces of 64 KiB (the fault several pieces in)."""
+    import imunoise.analysis.io._fastcsv as fc
+    from imunoise.analysis.io.chunks import open_chunks
+
+    monkeypatch.setattr(fc, "PIECE_BYTES", 1 << 16)
+    with pytest.raises(InputError) as blocks:
+        list(open_chunks(path)())
+    return blocks.value
+
+
 @pytest.mark.parametrize("crlf", [False, True])
 @pytest.mark.parametrize("fmt,fault", [(f, x) for f in FORMATS for x in ("backwards", "nan")
                                        if x != "nan" or FORMATS[f][2] is not None])  # EuRoC's times: integers
-def test_a_bad_time_after_blank_lines_names_its_own_line(tmp_path, fmt, fault, crlf):
+def test_a_bad_time_after_blank_lines_names_its_own_line(tmp_path, monkeypatch, fmt, fault, crlf):
     path, line = _file(tmp_path, fmt, fault, crlf=crlf, seed=len(fmt) + 7 * crlf)
     with pytest.raises(InputError) as whole:
         io.read(path)
     assert whole.value.line == line, str(whole.value)
     if fmt == "euroc":
         return
-    import imunoise.analysis.io._fastcsv as fc
-    from imunoise.analysis.io.chunks import open_chunks
-
-    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 16  # the fault several pieces in
-    try:
-        with pytest.raises(InputError) as blocks:
-            list(open_chunks(path)())
-    finally:
-        fc.PIECE_BYTES = old
-    assert blocks.value.line == line and str(blocks.value) == str(whole.value)
+    blocks = _error_in_blocks(path, monkeypatch)
+    assert blocks.line == line and str(blocks) == str(whole.value)
 
 
 def _reference(text: bytes, skip: int, row: int):
@@ -112,7 +115,7 @@ def test_the_rows_are_arrows_rows():
 
 
 @pytest.mark.parametrize("fmt", ["csv", "generic-csv"])
-def test_text_in_a_number_names_its_line_past_lone_cr_line_ends(tmp_path, fmt):
+def test_text_in_a_number_names_its_line_past_lone_cr_line_ends(tmp_path, monkeypatch, fmt):
     """Rows that end in a lone "\\r" (two rows on one line as grep counts lines) and "\\r\\r\\n" blank
     lines before a bad number: the line counted in "\\n", whole and in blocks."""
     head, row, _ = FORMATS[fmt]
@@ -126,13 +129,4 @@ def test_text_in_a_number_names_its_line_past_lone_cr_line_ends(tmp_path, fmt):
     with pytest.raises(InputError) as whole:
         io.read(path)
     assert whole.value.line == bad + 1 and "text in a number: 'x1'" in str(whole.value)
-    import imunoise.analysis.io._fastcsv as fc
-    from imunoise.analysis.io.chunks import open_chunks
-
-    old, fc.PIECE_BYTES = fc.PIECE_BYTES, 1 << 16
-    try:
-        with pytest.raises(InputError) as blocks:
-            list(open_chunks(path)())
-    finally:
-        fc.PIECE_BYTES = old
-    assert str(blocks.value) == str(whole.value)
+    assert str(_error_in_blocks(path, monkeypatch)) == str(whole.value)
