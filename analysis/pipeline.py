@@ -603,8 +603,8 @@ def _analyze_blocks(chunked, calibration, thermal, engine, sub, options):
                 from imunoise.analysis.thermal_blocks import analyze_by_temperature_blocks
 
                 return analyze_by_temperature_blocks(blocks, memory_limit=engine["memory_limit_bytes"], progress=sub,
-                                                     **thermal, **dict(options))
-            return analyze_chunked(blocks, progress=sub, **dict(options))
+                                                     **thermal, **options)
+            return analyze_chunked(blocks, progress=sub, **options)
         except Damaged as e:
             if e.reopen is None:
                 raise

@@ -43,7 +43,6 @@ from imunoise.analysis.errors import InputError
 from imunoise.analysis.types import CHANNELS, Recording
 
 
-
 class Damaged(InputError):
     """A data file that does not decode past its footer, met in a block: the whole-run reader keeps
     its batches before the damage and lists it in ``skipped_files``. :meth:`reopen` gives the run in
@@ -318,13 +317,12 @@ def _sorted(b: dict) -> dict:
     """A block by time, then by the channels' values (:func:`imunoise.analysis.io.rundir.sort_order`,
     as the whole-run reader sorts), without the rows that repeat the one before it in time and
     every value (a sample written twice)."""
-    from imunoise.analysis.io.rundir import sort_order
+    from imunoise.analysis.io.rundir import first_copies, sort_order
 
     t = b["t"]
     if np.all(np.diff(t) > 0):
         return b
     data = np.column_stack([b[c] for c in CHANNELS])
     order = sort_order(t, data)
-    t, data = t[order], data[order]
-    keep = np.concatenate(([True], ~((np.diff(t) == 0) & np.all(data[1:] == data[:-1], axis=1))))
+    keep = first_copies(t[order], data[order])
     return {c: v[order][keep] for c, v in b.items()}

@@ -88,9 +88,6 @@ def generic_csv(path, opts) -> Chunked:
     opts = io.check_options(path, "generic-csv", {k: v for k, v in opts.items() if k != "progress"})
     lay = genericcsv.layout(path, **opts)
 
-    def is_int_fault(e: InputError) -> bool:
-        return lay.time_int and "not an integer" in e.problem and e.column == lay.time_col
-
     def pieces(resume=None):
         return iter_pieces(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
                            piece_bytes=_piece_bytes(), resume=resume)
@@ -109,7 +106,7 @@ def generic_csv(path, opts) -> Chunked:
     try:
         traw = head()
     except InputError as e:
-        if not is_int_fault(e):
+        if not lay.int_time_fault(e):
             raise
         lay.float_time()  # in the first rows: as the whole-file reader does, floats from the start
         traw = head()
@@ -131,7 +128,7 @@ def generic_csv(path, opts) -> Chunked:
                 index.learnt(learn, _piece_bytes())
                 return
             except InputError as e:
-                if is_int_fault(e):
+                if lay.int_time_fault(e):
                     raise _as_float_fault(path, lay, e) from None
                 raise
             k = arrays["data"].shape[0]

@@ -182,10 +182,12 @@ def check_time(path, t: np.ndarray, *, first_line: int | None = None, column: st
 
 
 def _where(i: int, first_sample: int, first_line: int | None, column: str, lines=None) -> dict:
-    if first_line is None and lines is None:
-        return {"line": None, "column": f"{column} (sample {i + first_sample})"}
     line = lines(i + first_sample) if lines is not None else None
-    return {"line": first_line + i if line is None else line, "column": column}
+    if line is None and first_line is not None:
+        line = first_line + i
+    if line is None:
+        return {"line": None, "column": f"{column} (sample {i + first_sample})"}
+    return {"line": line, "column": column}
 
 
 def recording(path, fmt: str, t, data, channels, temp=None, **meta) -> Recording:

@@ -82,11 +82,11 @@ def _npy(p: Path, options: dict) -> dict:
     time checked a block at a time, the map's pages dropped as it goes, the first and last blocks
     converted as the reader converts the whole (float64, the units given), so that a float32 or
     non-SI file is not copied whole to be described."""
-    from imunoise.analysis.io.chunks import open_chunks
-
     import dataclasses
 
     import numpy as np
+
+    from imunoise.analysis.io.chunks import open_chunks
 
     c = open_chunks(p, "npy", **options)
     head = []  # the blocks that hold the first 10^6 intervals, whence the whole file's rate

@@ -145,13 +145,8 @@ def _pieces(path, names, groups, skip_lines, delimiter, piece_bytes, resume=None
         mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
         amm = None
         try:
-            start = 0
-            for _ in range(skip_lines):
-                j = mm.find(b"\n", start)
-                if j < 0:
-                    return
-                start = j + 1
-            if start >= size or not mm[start:min(size, start + 65536)].strip() and not _has_data(mm, start, size):
+            start = _after_lines(mm, skip_lines)
+            if start is None or start >= size or not mm[start:min(size, start + 65536)].strip() and not _has_data(mm, start, size):
                 return
             first_end = _cut(mm, start, piece_bytes, size)
             bpl = (first_end - start) / max(_newlines(mm, start, first_end), 1)
@@ -240,12 +235,9 @@ def _data_line(mm, skip_lines: int, row: int, step: int = 16 << 20) -> int | Non
     # "\n", "\r\n" or a "\r" alone ("\r\r\n" is two empty lines), the empty ones skipped. A row's
     # line is counted in "\n" as grep -n, sed and editors reading Unix or DOS text count it.
     size = len(mm)
-    start = 0
-    for _ in range(skip_lines):
-        j = mm.find(b"\n", start)
-        if j < 0:
-            return None
-        start = j + 1
+    start = _after_lines(mm, skip_lines)
+    if start is None:
+        return None
     base = before = skip_lines  # "\n" before the slice; before the line that begins at ``start``
     left = row  # rows still to pass
     for a in range(start, size, step):
@@ -273,6 +265,17 @@ def _data_line(mm, skip_lines: int, row: int, step: int = 16 << 20) -> int | Non
     if left == 0 and start < size:
         return before + 1  # the last line, without an end (not empty, or it would hold no row)
     return None
+
+
+def _after_lines(mm, k: int) -> int | None:
+    """The first byte after the first ``k`` lines (ended by "\\n"), or None if the file has fewer."""
+    start = 0
+    for _ in range(k):
+        j = mm.find(b"\n", start)
+        if j < 0:
+            return None
+        start = j + 1
+    return start
 
 
 def _newlines(mm, a: int, b: int, step: int = 16 << 20) -> int:
@@ -320,32 +323,39 @@ def _grow(arr: np.ndarray, rows: int) -> np.ndarray:
     return new
 
 
+def _text_rows(text: str, line_no: int):
+    """``(line, row)`` for the rows of ``text`` that hold something, its first line numbered
+    ``line_no``: rows end where Arrow ends them ("\\n", "\\r\\n", a "\\r" alone: "\\r\\r\\n" is two
+    empty ones), lines are counted in "\\n"."""
+    for ln in text.split("\n"):
+        body = ln[:-1] if ln.endswith("\r") else ln  # the "\r" of a "\r\n"
+        for raw in body.split("\r"):
+            if raw.strip():
+                yield line_no, raw
+        line_no += 1
+
+
 def _diagnose(path, mm, a, b, names, index, wanted, types, delimiter, err) -> InputError:
     """Find the first bad line of the piece ``mm[a:b]`` and describe it."""
-    line_no = _newlines(mm, 0, a) + 1
     text = mm[a:b].decode("utf-8", errors="replace")
     ints = {c for c, t in types.items() if str(t) == "int64"}
-    for ln in text.split("\n"):  # lines counted in "\n"; rows end where Arrow ends them
-        body = ln[:-1] if ln.endswith("\r") else ln  # the "\r" of a "\r\n"
-        for raw in body.split("\r"):  # a "\r" alone ends a row too ("\r\r\n": two empty ones)
-            if raw.strip():
-                fields = [x.strip().strip('"') for x in raw.split(delimiter)]
-                if len(fields) != len(names):
-                    return InputError(path, f"expected {len(names)} values ({delimiter.join(names)}), found {len(fields)}",
-                                      line=line_no)
-                for c in wanted:
-                    v = fields[index[c]]
-                    if c in ints:
-                        try:
-                            int(v)
-                            continue
-                        except ValueError:
-                            return InputError(path, f"not an integer: {v[:40]!r}", line=line_no, column=c)
-                    if v == "":
-                        continue  # an empty field is a missing value (NaN), reported by the analysis checks
-                    try:
-                        float(v)
-                    except ValueError:
-                        return InputError(path, f"text in a number: {v[:40]!r}", line=line_no, column=c)
-        line_no += 1
+    for line_no, raw in _text_rows(text, _newlines(mm, 0, a) + 1):
+        fields = [x.strip().strip('"') for x in raw.split(delimiter)]
+        if len(fields) != len(names):
+            return InputError(path, f"expected {len(names)} values ({delimiter.join(names)}), found {len(fields)}",
+                              line=line_no)
+        for c in wanted:
+            v = fields[index[c]]
+            if c in ints:
+                try:
+                    int(v)
+                    continue
+                except ValueError:
+                    return InputError(path, f"not an integer: {v[:40]!r}", line=line_no, column=c)
+            if v == "":
+                continue  # an empty field is a missing value (NaN), reported by the analysis checks
+            try:
+                float(v)
+            except ValueError:
+                return InputError(path, f"text in a number: {v[:40]!r}", line=line_no, column=c)
     return InputError(path, f"cannot parse as CSV: {' '.join(str(err).split())[:200]}")

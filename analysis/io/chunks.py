@@ -176,23 +176,26 @@ def _npy(path, rows, opts) -> Chunked:
     n = len(lay)
     for a in range(0, n, rows):  # the reader's check of the times, a block at a time
         first = max(a - 1, 0)  # with the previous block's last time: a step back across blocks too
-        _common.check_time(path, np.array(lay.t(first, min(n, a + rows))), first_sample=first)
+        _common.check_time(path, lay.t(first, min(n, a + rows)), first_sample=first)
         _drop_pages(lay.arr)
     t0 = float(lay.t(0, 1)[0])  # the origin of times in another unit (as the whole file's first)
 
+    def own(x):  # the block's own copy: a view of the map copied, a converted column (float32) as it is
+        return x if x.flags.owndata else np.array(x)
+
     def block(a, b):
-        rec = lay.recording(path, np.array(lay.t(a, b)), np.array(lay.data(a, b), dtype=np.float64),
-                            None if lay.temp_col is None else np.array(lay.temp(a, b)))
+        rec = lay.recording(path, own(lay.t(a, b)), own(lay.data(a, b)),
+                            None if lay.temp_col is None else own(lay.temp(a, b)))
         return _common.in_units(path, rec, **units, t0=t0)
 
-    channels = block(0, min(n, 1)).channels  # unknown units refused here, before any analysis
+    block(0, 1)  # unknown units refused here, before any analysis
 
     def from_row(row):
         for a in range(min(row, n) // rows * rows, n, rows):
             yield a, block(a, min(n, a + rows))
             _drop_pages(lay.arr)
 
-    return Chunked.numbered(str(path), "npy", tuple(channels), n, from_row)
+    return Chunked.numbered(str(path), "npy", lay.names, n, from_row)
 
 
 def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -> np.ndarray:

@@ -254,6 +254,11 @@ class Layout:
     rate_hz: float | None
     g0: float
 
+    def int_time_fault(self, e: InputError) -> bool:
+        """``e`` is the parser's refusal of a value of the time column parsed as integers (a
+        decimal further on: the whole-file reader parses the column again as floats)."""
+        return self.time_int and "not an integer" in e.problem and e.column == self.time_col
+
     def float_time(self) -> None:
         """The time column parsed as floats after all (a later row is not an integer)."""
         self.groups[0] = Group("t", [self.time_col], flat=True)
@@ -270,7 +275,7 @@ def read(path, *, columns=None, time_unit: str | None = None, gyro_unit: str | N
         arrays = read_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim,
                               progress=progress)
     except InputError as e:
-        if lay.time_int and "not an integer" in e.problem and e.column == lay.time_col:
+        if lay.int_time_fault(e):
             lay.float_time()
             arrays = read_numeric(lay.p, lay.names, lay.groups, skip_lines=lay.skip, delimiter=lay.delim)
         else:
@@ -461,8 +466,7 @@ def block(path, lay: Layout, base: dict, arrays: dict, pos: int, *, last_t=None)
         else:
             t = traw.astype(np.float64, copy=False) * scale if scale != 1.0 else traw.astype(np.float64, copy=False)
     else:
-        t = (pos + np.arange(n, dtype=np.float64)) / float(lay.rate_hz) if pos else \
-            np.arange(n, dtype=np.float64) / float(lay.rate_hz)
+        t = (pos + np.arange(n, dtype=np.float64)) / float(lay.rate_hz)
     gyro_u, accel_u = units.get("gyro", "rad/s"), units.get("accel", "m/s^2")
     gf = GYRO_UNITS[gyro_u]
     af = _accel_factor(accel_u, lay.g0)

@@ -180,6 +180,16 @@ def sort_order(t: np.ndarray, data: np.ndarray) -> np.ndarray:
     return order
 
 
+def first_copies(t: np.ndarray, data: np.ndarray) -> np.ndarray:
+    """Of rows sorted by :func:`sort_order`, the mask of those to keep: all but a row equal to the
+    one before it in time and every value (a sample written twice). Only the rows that share a
+    time are compared."""
+    tied = np.flatnonzero(t[1:] == t[:-1])
+    keep = np.ones(len(t), dtype=bool)
+    keep[tied[np.all(data[tied + 1] == data[tied], axis=1)] + 1] = False
+    return keep
+
+
 def _permuted(data: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """``data[rows]`` (``rows`` a permutation, or increasing row numbers to keep) in ``data``'s own
     buffer, a column at a time: the peak is one column more, not a second copy of the samples."""
@@ -282,9 +292,7 @@ def read(path, *, segments=None, host_time: bool = False, **_) -> Recording:
                 meta[c] = meta[c][order]
         # Drop exact duplicates only (a chunk present twice after an interrupted merge): same time
         # and same values. Equal times with other values are kept for the analysis checks to report.
-        tied = np.flatnonzero(t[1:] == t[:-1])  # rows whose time is the one before's: only those compared
-        keep = np.ones(len(t), dtype=bool)
-        keep[tied[np.all(data[tied + 1] == data[tied], axis=1)] + 1] = False
+        keep = first_copies(t, data)
         if not keep.all():
             t, temp = t[keep], temp[keep]
             data = _permuted(data, np.flatnonzero(keep))
