@@ -292,9 +292,13 @@ def analyze(recording: Recording, *, progress=None, **options) -> dict:
     finally:
         if pre is not None:
             pre.join()
+    t0, duration = _f(rec.t[0]) if n else None, _input_duration(recording.t, rate)
+    if consume:  # nothing reads the samples (now the phase) again: their pages go while the fits run
+        from imunoise.analysis import _memory
+
+        _memory.discard(rec.data, rec.t, rec.temp, recording.data, recording.t, recording.temp)
     doc = _document(res, prep, rec.channels, n, rate, options, prog, source=recording.source or "",
-                    input_samples=len(recording), input_duration=_input_duration(recording.t, rate),
-                    t0=_f(rec.t[0]) if n else None, meta=recording.meta)
+                    input_samples=len(recording), input_duration=duration, t0=t0, meta=recording.meta)
     prog(1.0, "done")
     return doc
 
@@ -535,10 +539,17 @@ def _chunked_path(path, format, io, ropts, options):
     if fmt not in CHUNKED:
         return None, dict(note, path="in_memory", reason=f"{fmt} is read whole (the chunked path reads "
                                                          f"{', '.join(CHUNKED)})")
-    rows, channels = size_of(path, fmt)
+    opened = None
+    if fmt == "parquet":  # its footer parsed once, for the budget and for the read (22 ms at 12 h, 200 Hz)
+        from imunoise.analysis.io import parquet
+
+        opened = parquet.open_file(path)
+    rows, channels = size_of(path, fmt, opened=opened)
     need = budget.in_memory_bytes(rows, channels)
     note["in_memory_estimate_bytes"] = int(need)
     if need <= limit:
+        if opened is not None:
+            ropts["_opened"] = opened
         return None, dict(note, path="in_memory")
     opts = {k: v for k, v in ropts.items() if k != "progress"}
     if fmt == "rundir":  # in blocks only where its files follow each other in time, without options

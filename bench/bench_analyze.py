@@ -18,6 +18,20 @@ as Parquet. Timed, each in a fresh process, wall clock, imports included:
   the same samples as pandas writes them by default (``DataFrame.to_parquet``: Snappy,
   dictionaries, pandas' own metadata).
 
+Two floors, each also timed in a fresh process in the same alternation, say how far any
+implementation can go on this machine (issue #23's 20x is a budget of baseline / 20):
+
+* ``floor, read_table``: ``import numpy, pyarrow.parquet``, ``pyarrow.parquet.read_table`` of
+  the pandas-written file's six channels and ``to_numpy`` of each, nothing else: what reading
+  that file with the standard reader costs before any analysis;
+* ``floor, samples' memory``: ``import numpy`` and one write of a fresh array of the samples'
+  size (rows x 6 float64, ``imunoise.analysis._memory.empty``, pre-faulted as the readers'
+  buffers are): what holding the decoded samples costs a fresh process on this machine, before
+  they are read or analysed (the kernel's zeroing and mapping of every page, and its freeing at
+  exit).
+
+The warm stage breakdown printed last adds what the deviation and the checks take.
+
 Each is run ``--runs`` times (default 3), alternating, and the medians compared.
 Goals: baseline / ours-parquet >= 10 and baseline / ours-csv >= 1 (issue #3); baseline / ours >=
 20 on both Parquet files (issue #23). The exit status is 1 when a goal is missed. A stage breakdown of ours (from the progress callback, in this process) follows.
@@ -48,6 +62,23 @@ for ch in ("gx", "gy", "gz", "ax", "ay", "az"):
     out[ch] = [float(tau[1]), float(dev[1])]
 t2 = time.perf_counter()
 print(json.dumps({"read": t1 - t0, "oadev": t2 - t1, "check": out}))
+"""
+
+
+FLOOR_READ = r"""
+import sys
+import numpy as np, pyarrow.parquet as pq
+cols = [c.to_numpy() for c in pq.read_table(sys.argv[1], columns=["gx", "gy", "gz", "ax", "ay", "az"]).columns]
+print(len(cols[0]))
+"""
+
+FLOOR_MEMORY = r"""
+import sys
+import numpy as np
+from imunoise.analysis import _memory
+a = _memory.empty((int(sys.argv[1]), 6))
+a[:] = 1.0
+print(a.nbytes)
 """
 
 
@@ -133,7 +164,7 @@ def main(argv=None) -> int:
         out = directory / "out.json"
         exe = _imunoise()
         ours = {"parquet": pq, "csv": csv, "snappy": snappy}
-        runs = {name: [] for name in (*ours, "baseline", "read_parquet")}
+        runs = {name: [] for name in (*ours, "baseline", "read_parquet", "floor_read", "floor_memory")}
         taus, base = None, None
         for k in range(args.runs):  # alternating, so a slow spell of the machine hits all of them
             for name, path in ours.items():
@@ -146,10 +177,14 @@ def main(argv=None) -> int:
                 base = json.loads(r.stdout.strip().splitlines()[-1])
             dt, r = _timed_ok([sys.executable, "-c", BASELINE, str(snappy), str(args.rate), json.dumps(taus)])
             runs["read_parquet"].append(dt)
+            runs["floor_read"].append(_timed_ok([sys.executable, "-c", FLOOR_READ, str(snappy)])[0])
+            rows = json.loads(out.read_text())["input"]["samples"]
+            runs["floor_memory"].append(_timed_ok([sys.executable, "-c", FLOOR_MEMORY, str(rows)])[0])
             print(f"run {k + 1}/{args.runs}: Parquet {runs['parquet'][-1]:.2f} s, CSV {runs['csv'][-1]:.2f} s, "
                   f"baseline {dt:.2f} s", flush=True)
-        all_runs = {k: runs[k] for k in ("parquet", "snappy", "csv", "baseline", "read_parquet")}
-        t_pq, t_sn, t_csv, t_base, t_rp = (statistics.median(v) for v in all_runs.values())
+        all_runs = {k: runs[k] for k in ("parquet", "snappy", "csv", "baseline", "read_parquet", "floor_read",
+                                         "floor_memory")}
+        t_pq, t_sn, t_csv, t_base, t_rp, t_fr, t_fm = (statistics.median(v) for v in all_runs.values())
         # same numbers: allantools' second tau against ours
         doc = json.loads(out.read_text())
         ours_dev = doc["channels"]["gx"]["adev"][1]
@@ -175,6 +210,11 @@ def main(argv=None) -> int:
         print(f"against read_parquet, both on the pandas file: {t_rp / t_sn:.1f}x "
               f"(per run {' '.join(f'{r:.1f}' for r in pair)})")
         print(f"oadev at tau = {taus[1]:g} s, gx: allantools / ours - 1 = {agree:.1e}")
+        print(f"\nissue #23's 20x is a budget of baseline / 20 = {t_base / 20:.2f} s a run; the floors, fresh processes:")
+        print(f"  {t_fr:6.2f} s  pyarrow.parquet.read_table of the pandas file, nothing else "
+              f"({t_fr / (t_base / 20):.1f}x the budget)")
+        print(f"  {t_fm:6.2f} s  numpy imported and a fresh array of the samples' size written once "
+              f"({t_fm / (t_base / 20):.1f}x the budget)")
         print("\nstages of ours from Parquet (this process, warm):")
         for m, dt in stages(pq):
             print(f"  {dt:7.2f} s  {m}")

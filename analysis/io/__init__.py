@@ -265,7 +265,7 @@ def _option_value(path, fmt: str, name: str, v, kind):
     return float(v)
 
 
-def read(path, format: str | None = None, **options) -> Recording:
+def read(path, format: str | None = None, *, _opened=None, **options) -> Recording:
     """Read an IMU recording in any known format.
 
     Parameters
@@ -299,6 +299,8 @@ def read(path, format: str | None = None, **options) -> Recording:
     if f is None:
         raise InputError(path, f"the {fmt} module has no reader")
     options = check_options(path, fmt, options)
+    if _opened is not None and fmt == "parquet":  # its footer, parsed already (parquet.open_file)
+        options["_opened"] = _opened
     rec = f(path, **options)
     rec.meta.setdefault("format", fmt)
     return rec

@@ -229,16 +229,18 @@ def _drop_pages(view) -> None:
 CSV_PIECE_BYTES = 32 << 20
 
 
-def size_of(path, format: str) -> tuple[int, int]:
+def size_of(path, format: str, *, opened=None) -> tuple[int, int]:
     """``(rows, channels)`` of a file the chunked reader reads, from its header where it has one
     (Parquet's footer, the ``.npy`` header), else estimated from the file's size and its first
-    lines (CSV): what the memory budget weighs, before any sample is read."""
+    lines (CSV): what the memory budget weighs, before any sample is read. ``opened``: what
+    ``parquet.open_file`` gave for this Parquet file (its footer is then not parsed again)."""
     import os
 
     if format == "parquet":
         from imunoise.analysis.io import parquet
 
-        pf = parquet.open_file(path)[1]  # a flat file's footer without pyarrow; InputError if unreadable
+        # a flat file's footer without pyarrow; InputError if unreadable
+        pf = (opened if opened is not None else parquet.open_file(path))[1]
         md = pf.metadata
         rows = sum(md.row_group(g).num_rows for g in range(md.num_row_groups))
         return int(rows), max(1, len(set(pf.schema_arrow.names) - {"t", "time", "timestamp", "temp"}))
