@@ -114,9 +114,10 @@ class Deferred:
 
     Why: a reader copying a file into the array waits for the kernel to zero each page first
     (0.13 s for the 484 MB of a 12 h, 200 Hz, 6-channel recording on the benchmark machine,
-    about as long as the copy itself). A helper thread populating the ranges in the order the
-    reader fills them does the zeroing on the other core while the reader copies; where the
-    reader catches up, its copy faults the pages itself, as it would without. Falls back to a
+    about as long as the copy itself). A helper thread populating the ranges from the last one
+    the reader fills back does the zeroing on the other core while the reader copies from the
+    first (:class:`imunoise.analysis.io.parquet._Populate`); the reader's copy faults the pages
+    the helper has not reached, as it would without. Falls back to a
     pre-faulted (or plain) array where ``MADV_POPULATE_WRITE`` is not there: then
     :meth:`populate` does nothing.
     """

@@ -235,10 +235,15 @@ def _check_sizes(path, p, pf, groups, want, n) -> None:
 
 
 class _Populate:
-    """Faults in the sample buffers' pages, row group by row group in the order the reader fills
-    them, on a helper thread (:class:`imunoise.analysis._memory.Deferred`): the kernel zeroes pages on the
-    other core while the reader copies (``preadv`` releases the GIL, so does ``madvise`` through
-    ctypes). A reader that catches up faults its pages itself."""
+    """Faults in the sample buffers' pages on a helper thread, row group by row group from the
+    last one back (:class:`imunoise.analysis._memory.Deferred`): the kernel zeroes pages on the
+    other core while the reader copies from the first (``preadv`` releases the GIL, so does
+    ``madvise`` through ctypes), and the reader faults its own pages until the two meet.
+
+    Why from the end: in the reader's order the helper was soon overtaken, after which both
+    faulted pages of the same row group, or the reader waited on pages the helper had under way;
+    starting at opposite ends, each page is faulted once, by one of them (``io.read`` of the 12 h,
+    200 Hz bench file, warm: 0.14-0.15 s against 0.17-0.19 s, six reads each of three processes)."""
 
     def __init__(self, pf, groups, n, c, tbuf, dbuf):
         import threading
@@ -259,6 +264,7 @@ class _Populate:
                     off = (j * (n + 1) + 1 + pos) * sz
                     self._spans.append((dbuf, off - (sz if pos == 0 else 0), off + k * sz))
             pos += k
+        self._spans.reverse()  # from the last row group back: see the class
         self._thread = None
         if self._spans:
             self._thread = threading.Thread(target=self._run, name="imunoise-populate", daemon=True)
