@@ -12,7 +12,8 @@ with, twice or more (sequential reads, never random ones).
 - ``.npy``: the memory map, sliced into ``rows`` rows and copied block by block, each block
   converted as the reader converts the whole (float32 or integer columns to float64, the units
   given as reader options; times in another unit from the file's first time). A structured
-  array (named fields) is read whole.
+  array (named fields) the same way, each block's fields made a recording by the reader's own
+  code; read whole only where its times come from ``t_ns`` or a rate instead of a field ``t``.
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, :data:`CSV_PIECE_BYTES`
   of text each), the time checked across pieces with the file's line numbers.
 - generic CSV: the same pieces, after the reader's :func:`~imunoise.analysis.io.genericcsv.layout`
@@ -161,12 +162,17 @@ def _npy(path, rows, opts) -> Chunked:
     """An ``.npy`` file in blocks of ``rows`` from its memory map: each block converted (float64,
     the units given as reader options) as :func:`imunoise.analysis.io.npy.read` converts the whole,
     so that a float32 or non-SI file costs a block's memory, not a copy of the file. A structured
-    array is read whole (its fields are loaded by name, :mod:`imunoise.analysis.io.npz`)."""
+    array (fields by name, as :mod:`imunoise.analysis.io.npz` reads them) is read in blocks of its
+    fields where its times are a field ``t``; one whose times come from ``t_ns`` (their origin is
+    the file's first) or a rate is read whole."""
     from imunoise.analysis.io import _common, npy
 
     units = {k: opts.pop(k, None) for k in ("gyro_unit", "accel_unit", "time_unit")}
     lay = npy.layout(path, mmap=True, **{k: v for k, v in opts.items() if k == "channels"})
     if isinstance(lay, dict):
+        named = _npy_named(path, rows, lay, units)
+        if named is not None:
+            return named
         rec = npy.read(path, mmap=True, **units, **opts)
 
         def whole(row):
@@ -205,6 +211,45 @@ def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -
     xp = np.concatenate([[q[0] for q in before], x[ok], [q[0] for q in after]])
     fp = np.concatenate([[q[1] for q in before], v[ok], [q[1] for q in after]])
     return np.interp(x, xp, fp)
+
+
+def _npy_named(path, rows, fields: dict, units: dict) -> "Chunked | None":
+    """A structured ``.npy`` (``fields``: name -> view of the map) in blocks of ``rows``, each
+    block's fields made a recording by the reader's own :func:`imunoise.analysis.io.npz.from_named`
+    and converted with the whole file's first time as the origin; None where its times are not a
+    field ``t`` (the caller reads it whole)."""
+    from imunoise.analysis.io import _common, npy
+    from imunoise.analysis.io.npz import from_named, refuse_stated_units
+
+    keys = {k.lower(): k for k in fields}
+    if "t" not in keys or fields[keys["t"]].ndim != 1:
+        return None
+    refuse_stated_units(path, fields, **units)
+    names = list(fields)
+    n = int(fields[keys["t"]].shape[0])
+
+    def part(a, b):
+        return {k: v[a:b] for k, v in fields.items()}
+
+    first = from_named(path, part(0, min(n, 2)), npy.NAME, names=names)  # what the reader refuses, refused here
+    tcol = fields[keys["t"]]
+    for a in range(0, n, rows):  # the reader's check of the times, a block at a time (lines as the whole's)
+        lo = max(a - 1, 0)
+        _common.check_time(path, tcol[lo:min(n, a + rows)].astype(np.float64), first_sample=lo)
+        _drop_pages(tcol)
+    t0 = float(np.float64(tcol[0]))  # the origin of times in another unit (as the whole file's first)
+
+    def block(a, b):
+        return _common.in_units(path, from_named(path, part(a, b), npy.NAME, names=names), **units, t0=t0)
+
+    block(0, 1)  # unknown units refused here, before any analysis
+
+    def from_row(row):
+        for a in range(min(row, n) // rows * rows, n, rows):
+            yield a, block(a, min(n, a + rows))
+            _drop_pages(tcol)
+
+    return Chunked.numbered(str(path), "npy", tuple(first.channels), n, from_row)
 
 
 def _drop_pages(view) -> None:

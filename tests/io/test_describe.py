@@ -83,21 +83,32 @@ def test_generic_csv_options_reach_both_parts(tmp_path, rec, monkeypatch):
         io.describe(p, "generic-csv", full_read_bytes=0, gyro_units="deg/s")
 
 
-@pytest.mark.parametrize("dtype", ["float64", "float32"])
+@pytest.mark.parametrize("dtype", ["float64", "float32", "structured"])
 def test_npy_in_blocks_says_what_the_whole_read_says(tmp_path, rec, monkeypatch, dtype):
     """Every time checked a block at a time, the same summary; a float32 file in ms and deg/s
-    converted a block at a time, not copied whole; a time going back found in any block."""
+    converted a block at a time, not copied whole; a time going back found in any block. A
+    structured array (float32 fields by name) too."""
     from imunoise.analysis.io import chunks
 
     monkeypatch.setattr(chunks, "NPY_BLOCK_ROWS", 1 << 14)  # several blocks
     p = tmp_path / f"r-{dtype}.npy"
-    arr = np.column_stack([rec.t * 1e3, np.degrees(rec.data[:, :3]), rec.data[:, 3:]]).astype(dtype)
+    arr = np.column_stack([rec.t * 1e3, np.degrees(rec.data[:, :3]), rec.data[:, 3:]])
+    if dtype == "structured":
+        fields = np.empty(len(arr), dtype=[(k, "f4") for k in ("t", "gx", "gy", "gz", "ax", "ay", "az")])
+        for j, k in enumerate(fields.dtype.names):
+            fields[k] = arr[:, j]
+        arr = fields
+    else:
+        arr = arr.astype(dtype)
     np.save(p, arr)
     opts = {"time_unit": "ms", "gyro_unit": "deg/s"}
     whole, parts = both(p, **opts)
     assert whole["validated"] == "all" and parts["validated"] == "all times, in blocks"
     assert {k: v for k, v in parts.items() if k != "validated"} == {k: v for k, v in whole.items() if k != "validated"}
-    arr[100_000, 0] = arr[99_998, 0]  # a time going back, far into the file
+    if dtype == "structured":  # a time going back, far into the file
+        arr["t"][100_000] = arr["t"][99_998]
+    else:
+        arr[100_000, 0] = arr[99_998, 0]
     np.save(p, arr)
     with pytest.raises(InputError) as w:
         io.describe(p, **opts)

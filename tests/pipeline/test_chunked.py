@@ -184,8 +184,8 @@ def messy_recording():
     return Recording(t, data, SIX, tp, "", {})
 
 
-@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "npy-float32-units", "csv",
-                                 "generic-csv", "generic-csv-options"])
+@pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "npy-float32-units", "npy-structured",
+                                 "csv", "generic-csv", "generic-csv-options"])
 def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, monkeypatch, how):
     from imunoise.analysis import io
     from imunoise.analysis.io import chunks
@@ -217,6 +217,15 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
                                rec.temp])
         np.save(path, arr.astype(np.float32))
         ropts = {"gyro_unit": "deg/s", "accel_unit": "g", "time_unit": "ms"}
+    elif how == "npy-structured":  # fields by name, a block at a time: units in two names, float32, t in ms
+        path = tmp_path / "s.npy"
+        arr = np.empty(len(rec), dtype=[("t", "f8"), ("gyro_dps", "f4", (3,)), ("accel_g", "f4", (3,)), ("temp", "f4")])
+        arr["t"] = (rec.t - rec.t[0]) * 1e3 + 5e5
+        arr["gyro_dps"] = np.degrees(rec.data[:, :3])
+        arr["accel_g"] = rec.data[:, 3:] / 9.80665
+        arr["temp"] = rec.temp
+        np.save(path, arr)
+        ropts = {"time_unit": "ms"}
     elif how == "imunoise-parquet":
         from imunoise.analysis.io import parquet
 
@@ -249,7 +258,7 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
     _close(_strip(blk), _strip(mem))
 
 
-@pytest.mark.parametrize("fmt", ["parquet", "npy", "npy-float32", "csv"])
+@pytest.mark.parametrize("fmt", ["parquet", "npy", "npy-float32", "npy-structured", "csv"])
 def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path, fmt):
     """Peak RSS of the chunked path does not grow with the recording: six times the rows (240 MB
     more samples; for CSV four times, 300 MB more text), the same peak within 50 MB (the
@@ -278,6 +287,11 @@ def test_a_recording_over_the_limit_runs_in_bounded_memory(tmp_path, fmt):
             pq.write_table(pa.table(cols), paths[n], row_group_size=1 << 18)
         elif fmt == "npy-float32":  # converted to float64 a block at a time, not as a copy of the file
             np.save(paths[n], np.column_stack([cols["t"]] + [cols[c] for c in SIX]).astype(np.float32))
+        elif fmt == "npy-structured":  # fields by name, each block's made a recording alone
+            arr = np.empty(n, dtype=[(k, "f8") for k in cols])
+            for k, v in cols.items():
+                arr[k] = v
+            np.save(paths[n], arr)
         else:
             io.write(Recording(cols["t"], np.column_stack([cols[c] for c in SIX]), SIX), paths[n], fmt)
     # VmHWM, this process image's own peak (ru_maxrss keeps the forking parent's across exec)
