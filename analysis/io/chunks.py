@@ -13,7 +13,7 @@ with, twice or more (sequential reads, never random ones).
   converted as the reader converts the whole (float32 or integer columns to float64, the units
   given as reader options; times in another unit from the file's first time). A structured
   array (named fields) the same way, each block's fields made a recording by the reader's own
-  code; read whole only where its times come from ``t_ns`` or a rate instead of a field ``t``.
+  code; read whole only where its times come from a rate instead of a field ``t`` or ``t_ns``.
 - imunoise CSV: the reader's own pieces (Arrow's parser on whole lines, :data:`CSV_PIECE_BYTES`
   of text each), the time checked across pieces with the file's line numbers.
 - generic CSV: the same pieces, after the reader's :func:`~imunoise.analysis.io.genericcsv.layout`
@@ -163,8 +163,8 @@ def _npy(path, rows, opts) -> Chunked:
     the units given as reader options) as :func:`imunoise.analysis.io.npy.read` converts the whole,
     so that a float32 or non-SI file costs a block's memory, not a copy of the file. A structured
     array (fields by name, as :mod:`imunoise.analysis.io.npz` reads them) is read in blocks of its
-    fields where its times are a field ``t``; one whose times come from ``t_ns`` (their origin is
-    the file's first) or a rate is read whole."""
+    fields where its times are a field ``t`` or ``t_ns``; one whose times come from a rate is read
+    whole."""
     from imunoise.analysis.io import _common, npy
 
     units = {k: opts.pop(k, None) for k in ("gyro_unit", "accel_unit", "time_unit")}
@@ -216,28 +216,44 @@ def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -
 def _npy_named(path, rows, fields: dict, units: dict) -> "Chunked | None":
     """A structured ``.npy`` (``fields``: name -> view of the map) in blocks of ``rows``, each
     block's fields made a recording by the reader's own :func:`imunoise.analysis.io.npz.from_named`
-    and converted with the whole file's first time as the origin; None where its times are not a
-    field ``t`` (the caller reads it whole)."""
+    and converted with the whole file's first time as the origin (``t_ns``: integer nanoseconds
+    made seconds from the first, as the reader makes them); None where its times come from a rate
+    (the caller reads it whole)."""
     from imunoise.analysis.io import _common, npy
     from imunoise.analysis.io.npz import from_named, refuse_stated_units
 
     keys = {k.lower(): k for k in fields}
-    if "t" not in keys or fields[keys["t"]].ndim != 1:
-        return None
+    tkey = keys.get("t", keys.get("t_ns"))
+    if tkey is None or fields[tkey].ndim != 1 or fields[tkey].dtype.kind not in "iuf" or not len(fields[tkey]):
+        return None  # times from a rate, not numbers, none: the whole-file reader says what it says
     refuse_stated_units(path, fields, **units)
     names = list(fields)
-    n = int(fields[keys["t"]].shape[0])
+    tcol = fields[tkey]
+    n = int(tcol.shape[0])
+    ns = tkey.lower() == "t_ns"
 
     def part(a, b):
-        return {k: v[a:b] for k, v in fields.items()}
+        if not ns:
+            return {k: v[a:b] for k, v in fields.items()}
+        # integer ns made seconds from the file's first time, as the reader makes them of the whole
+        t = (tcol[a:b].astype(np.int64) - ns0).astype(np.float64) * 1e-9
+        return {"t": t, **{k: v[a:b] for k, v in fields.items() if k != tkey}}
 
+    ns0 = None
+    if ns:
+        if tcol.dtype.kind == "f":  # a NaN must not become an integer: the reader's check of t_ns first
+            for a in range(0, n, rows):
+                lo = max(a - 1, 0)
+                _common.check_time(path, tcol[lo:min(n, a + rows)], column=tkey, first_sample=lo)
+                _drop_pages(tcol)
+        ns0 = np.int64(tcol[0])
     first = from_named(path, part(0, min(n, 2)), npy.NAME, names=names)  # what the reader refuses, refused here
-    tcol = fields[keys["t"]]
     for a in range(0, n, rows):  # the reader's check of the times, a block at a time (lines as the whole's)
         lo = max(a - 1, 0)
-        _common.check_time(path, tcol[lo:min(n, a + rows)].astype(np.float64), first_sample=lo)
+        t = part(lo, min(n, a + rows))["t" if ns else tkey]
+        _common.check_time(path, t.astype(np.float64, copy=False), first_sample=lo)
         _drop_pages(tcol)
-    t0 = float(np.float64(tcol[0]))  # the origin of times in another unit (as the whole file's first)
+    t0 = float(np.float64(tcol[0])) if not ns else None  # the origin of times in another unit (the file's first)
 
     def block(a, b):
         return _common.in_units(path, from_named(path, part(a, b), npy.NAME, names=names), **units, t0=t0)

@@ -185,7 +185,7 @@ def messy_recording():
 
 
 @pytest.mark.parametrize("how", ["imunoise-parquet", "pandas-parquet", "npy", "npy-float32-units", "npy-structured",
-                                 "csv", "generic-csv", "generic-csv-options"])
+                                 "npy-structured-ns", "csv", "generic-csv", "generic-csv-options"])
 def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, tmp_path, monkeypatch, how):
     from imunoise.analysis import io
     from imunoise.analysis.io import chunks
@@ -226,6 +226,14 @@ def test_analyze_path_gives_the_same_document_down_both_paths(messy_recording, t
         arr["temp"] = rec.temp
         np.save(path, arr)
         ropts = {"time_unit": "ms"}
+    elif how == "npy-structured-ns":  # integer ns since an epoch: seconds from the file's first time
+        path = tmp_path / "ns.npy"
+        arr = np.empty(len(rec), dtype=[("t_ns", "i8")] + [(c, "f8") for c in SIX] + [("temp", "f8")])
+        arr["t_ns"] = 1_700_000_000_000_000_000 + np.round((rec.t - rec.t[0]) * 1e9).astype(np.int64)
+        for j, c in enumerate(SIX):
+            arr[c] = rec.data[:, j]
+        arr["temp"] = rec.temp
+        np.save(path, arr)
     elif how == "imunoise-parquet":
         from imunoise.analysis.io import parquet
 
@@ -787,3 +795,28 @@ def test_a_part_of_a_recording_starts_at_its_block(tmp_path, fmt):
             assert all(a.meta == b.meta for (_, a), (_, b) in zip(got, whole[k:]))
     finally:
         fc.PIECE_BYTES = old
+
+
+@pytest.mark.parametrize("bad", ["nan", "back"])
+def test_a_structured_npy_with_bad_times_is_refused_in_blocks_as_whole(tmp_path, monkeypatch, bad):
+    """Float t_ns with a NaN, or a time going back, far into a structured .npy: the blocks refuse
+    it with the whole-file reader's own words (the sample numbers of the whole file)."""
+    from imunoise.analysis.errors import InputError
+    from imunoise.analysis.io import chunks, npy
+
+    monkeypatch.setattr(chunks, "NPY_BLOCK_ROWS", 1 << 12)
+    n = 50_000
+    arr = np.zeros(n, dtype=[("t_ns", "f8")] + [(c, "f4") for c in SIX])
+    arr["t_ns"] = 1e12 + np.arange(n) * 5e6
+    if bad == "nan":
+        arr["t_ns"][40_001] = np.nan
+    else:
+        arr["t_ns"][40_001] = arr["t_ns"][39_990]
+    path = tmp_path / "bad.npy"
+    np.save(path, arr)
+    with pytest.raises(InputError) as whole:
+        npy.read(path)
+    with pytest.raises(InputError) as blocks:
+        list(chunks.open_chunks(path, "npy")())
+    assert str(blocks.value) == str(whole.value)
+    assert "40001" in str(whole.value) or "40 001" in str(whole.value), str(whole.value)
