@@ -53,7 +53,7 @@ SegmentSeq = Annotated[int, Path(ge=0, le=10_000_000_000 - 1)]
 @router.put("/agents/{name}", response_model=AgentOut, responses={409: {"model": Error}, 422: {"model": Error}})
 def register(name: AgentName, body: AgentRegister, session: SessionDep, tok: AgentToken):
     """Register (or re-register) an agent's devices: created where new, updated where known."""
-    from imunoise.service.api.routes.devices import check_port, check_protocol, device_out
+    from imunoise.service.api.routes.devices import check_port, check_protocol, outs
 
     own_agent(tok, name, f"agent {name!r}")
     now = utcnow()
@@ -78,7 +78,7 @@ def register(name: AgentName, body: AgentRegister, session: SessionDep, tok: Age
         dev.agent_status = {**(dev.agent_status or {}), "host": body.host}
         out.append(dev)
     session.commit()
-    return {"agent": name, "devices": [device_out(session, d) for d in out]}
+    return {"agent": name, "devices": outs(session, out)}
 
 
 @router.post("/agents/{name}/heartbeat", response_model=AgentCommands, responses={404: {"model": Error}})

@@ -7,7 +7,7 @@ import os
 import posixpath
 
 from fastapi import APIRouter, HTTPException, Query, Response
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
 from imunoise.service.api.deps import AUTH_RESPONSES, PathId, Offset, ReadAccess, SessionDep, WriteAccess
@@ -108,23 +108,51 @@ def check_config(dev: Device) -> None:
         raise HTTPException(422, f"the recorder refuses these settings: {' '.join(str(e).split())}") from None
 
 
+#: manifest path -> ((mtime_ns, size, inode), temperature): an ended run's manifest is read once,
+#: not on every poll of the device list (it holds up to 1000 gaps); a changed file is read again
+_TEMPERATURES: dict[str, tuple[tuple, float | None]] = {}
+_TEMPERATURES_MAX = 4096
+
+
 def last_temperature(run: Run) -> float | None:
     """The last temperature the device reported in ``run`` (its manifest keeps it; the run's row
     does not), or None: no manifest, none reported, unreadable."""
     try:
-        with open(inside(settings.runs_dir, run.path, "manifest.json"), encoding="utf-8") as f:
+        path = inside(settings.runs_dir, run.path, "manifest.json")
+        st = os.stat(path)
+    except (OSError, ValueError, TypeError):
+        return None
+    key = (st.st_mtime_ns, st.st_size, st.st_ino)
+    hit = _TEMPERATURES.get(str(path))
+    if hit is not None and hit[0] == key:
+        return hit[1]
+    try:
+        with open(path, encoding="utf-8") as f:
             t = json.load(f).get("temperature")
     except (OSError, ValueError, AttributeError):
         return None
-    return float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) else None
+    t = float(t) if isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) else None
+    if len(_TEMPERATURES) >= _TEMPERATURES_MAX:
+        _TEMPERATURES.clear()
+    _TEMPERATURES[str(path)] = (key, t)
+    return t
 
 
-def last_run_of(session, dev: Device) -> DeviceLastRun | None:
-    """The device's newest recording that has ended: its figures stand in for the live ones on an
-    idle device's card (an upload has no counters, rate or temperature of the device's own)."""
-    run = session.scalars(select(Run).where(Run.device_id == dev.id, Run.kind == "recording",
-                                            Run.state.notin_(("recording", "pending", "stopping", "uploading")))
-                          .order_by(Run.id.desc()).limit(1)).first()
+#: run states of a recording that has not ended
+_NOT_ENDED = ("recording", "pending", "stopping", "uploading")
+
+
+def _last_runs(session, ids: list[int]) -> dict[int, Run]:
+    """device id -> its newest recording that has ended, for all of ``ids`` in one query."""
+    if not ids:
+        return {}
+    newest = (select(func.max(Run.id)).where(Run.device_id.in_(ids), Run.kind == "recording",
+                                             Run.state.notin_(_NOT_ENDED))
+              .group_by(Run.device_id))
+    return {r.device_id: r for r in session.scalars(select(Run).where(Run.id.in_(newest)))}
+
+
+def _last_run_out(run: Run | None) -> DeviceLastRun | None:
     if run is None:
         return None
     return DeviceLastRun(id=run.id, state=run.state, started_at=run.started_at, stopped_at=run.stopped_at,
@@ -132,13 +160,32 @@ def last_run_of(session, dev: Device) -> DeviceLastRun | None:
                          temperature=last_temperature(run))
 
 
+def last_run_of(session, dev: Device) -> DeviceLastRun | None:
+    """The device's newest recording that has ended: its figures stand in for the live ones on an
+    idle device's card (an upload has no counters, rate or temperature of the device's own)."""
+    return _last_run_out(_last_runs(session, [dev.id]).get(dev.id))
+
+
+def outs(session, devs) -> list[DeviceOut]:
+    """``DeviceOut`` of each device; their baselines and last runs in one query each, whatever
+    the number of devices (the dashboard polls the list)."""
+    ids = [d.id for d in devs]
+    base = dict(session.execute(select(Baseline.device_id, Baseline.analysis_id)
+                                .where(Baseline.device_id.in_(ids))).all()) if ids else {}
+    runs = _last_runs(session, ids)
+    result = []
+    for dev in devs:
+        o = DeviceOut.model_validate(dev)
+        o.status = status_of(dev)
+        o.baseline_analysis_id = base.get(dev.id)
+        o.last_run = _last_run_out(runs.get(dev.id))
+        o.host = (dev.agent_status or {}).get("host") if dev.agent else None
+        result.append(o)
+    return result
+
+
 def out(session, dev: Device) -> DeviceOut:
-    o = DeviceOut.model_validate(dev)
-    o.status = status_of(dev)
-    o.baseline_analysis_id = session.scalar(select(Baseline.analysis_id).where(Baseline.device_id == dev.id))
-    o.last_run = last_run_of(session, dev)
-    o.host = (dev.agent_status or {}).get("host") if dev.agent else None
-    return o
+    return outs(session, [dev])[0]
 
 
 device_out = out
@@ -148,7 +195,7 @@ device_out = out
 def list_devices(session: SessionDep, limit: int = Query(100, ge=1, le=1000), offset: Offset = 0):
     """Devices with their live status (connected, rate, counters, temperature while recording)."""
     rows = session.scalars(select(Device).order_by(Device.id).limit(limit).offset(offset)).all()
-    return [out(session, d) for d in rows]
+    return outs(session, rows)
 
 
 @router.post("", response_model=DeviceOut, status_code=201, dependencies=[WriteAccess],
