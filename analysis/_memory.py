@@ -41,18 +41,23 @@ _OURS = weakref.WeakSet()  # the anonymous mappings made here: the only ones dis
 MADV_DONTNEED = 4
 
 
+def mapping_of(a) -> "mmap.mmap | None":
+    """The ``mmap`` behind array ``a`` (a view of one made here, of an ``np.memmap``, or of
+    ``np.frombuffer`` over a mapping), or None."""
+    while a is not None and not isinstance(a, mmap.mmap):
+        if isinstance(a, memoryview):  # np.frombuffer's array views the mapping through one
+            a = a.obj
+        else:
+            a = getattr(a, "_mmap", None) or getattr(a, "base", None)  # np.memmap keeps its own
+    return a
+
+
 def _root(a):
     """The mapping made here that array ``a`` views, with its address and size; None if none."""
-    while isinstance(a, np.ndarray):
-        base = a.base
-        if isinstance(base, memoryview):  # np.frombuffer's array views the mapping through one
-            base = base.obj
-        if isinstance(base, mmap.mmap):
-            if base in _OURS and not base.closed:
-                return base, a.__array_interface__["data"][0], len(base)
-            return None
-        a = base
-    return None
+    buf = mapping_of(a)
+    if buf is None or buf not in _OURS or buf.closed:
+        return None
+    return buf, np.frombuffer(buf, dtype=np.uint8).__array_interface__["data"][0], len(buf)
 
 
 def discard(*arrays):

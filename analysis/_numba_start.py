@@ -43,12 +43,18 @@ _ours: dict = {}  # short name -> the module object we registered, until release
 
 
 def _path(short: str) -> str | None:
+    return scipy_extension("linalg", short)
+
+
+def scipy_extension(subpackage: str, short: str) -> str | None:
+    """The file of scipy's compiled module ``scipy.<subpackage>.<short>`` where a scipy wheel puts
+    it, without importing scipy; None if it is not there (also :mod:`imunoise.analysis.chi2`)."""
     spec = importlib.util.find_spec("scipy")  # the top-level package only: cheap, runs nothing
     if spec is None or not spec.submodule_search_locations:
         return None
     for root in spec.submodule_search_locations:
         for suffix in importlib.machinery.EXTENSION_SUFFIXES:
-            p = os.path.join(root, "linalg", short + suffix)
+            p = os.path.join(root, subpackage, short + suffix)
             if os.path.isfile(p):
                 return p
     return None

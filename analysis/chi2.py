@@ -21,9 +21,7 @@ imported, the package is used as before: the numbers are the same either way.
 from __future__ import annotations
 
 import importlib
-import importlib.machinery
 import importlib.util
-import os
 import sys
 import threading
 
@@ -50,16 +48,13 @@ def _ufuncs_module():
     if "scipy.special" in sys.modules:
         return None
     try:
-        import scipy
+        from imunoise.analysis._numba_start import scipy_extension
 
         name = "scipy.special._special_ufuncs"
         if name in sys.modules:
             mod = sys.modules[name]
         else:
-            folder = os.path.join(os.path.dirname(scipy.__file__), "special")
-            path = next((os.path.join(folder, "_special_ufuncs" + suffix)
-                         for suffix in importlib.machinery.EXTENSION_SUFFIXES
-                         if os.path.isfile(os.path.join(folder, "_special_ufuncs" + suffix))), None)
+            path = scipy_extension("special", "_special_ufuncs")
             if path is None:
                 return None
             spec = importlib.util.spec_from_file_location(name, path)

@@ -170,7 +170,8 @@ def main(argv=None) -> int:
             for name, path in ours.items():
                 runs[name].append(_timed_ok([exe, "analyze", str(path), "--json", str(out), "-q"])[0])
                 if taus is None:
-                    taus = json.loads(out.read_text())["channels"]["gx"]["tau"]
+                    first = json.loads(out.read_text())
+                    taus, rows = first["channels"]["gx"]["tau"], first["input"]["samples"]
             dt, r = _timed_ok([sys.executable, "-c", BASELINE, str(csv), str(args.rate), json.dumps(taus)])
             runs["baseline"].append(dt)
             if base is None or dt == min(runs["baseline"]):
@@ -178,7 +179,6 @@ def main(argv=None) -> int:
             dt, r = _timed_ok([sys.executable, "-c", BASELINE, str(snappy), str(args.rate), json.dumps(taus)])
             runs["read_parquet"].append(dt)
             runs["floor_read"].append(_timed_ok([sys.executable, "-c", FLOOR_READ, str(snappy)])[0])
-            rows = json.loads(out.read_text())["input"]["samples"]
             runs["floor_memory"].append(_timed_ok([sys.executable, "-c", FLOOR_MEMORY, str(rows)])[0])
             print(f"run {k + 1}/{args.runs}: Parquet {runs['parquet'][-1]:.2f} s, CSV {runs['csv'][-1]:.2f} s, "
                   f"baseline {dt:.2f} s", flush=True)

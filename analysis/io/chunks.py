@@ -180,10 +180,7 @@ def _npy(path, rows, opts) -> Chunked:
 
         return Chunked.numbered(str(path), "npy", tuple(rec.channels), len(rec), whole)
     n = len(lay)
-    for a in range(0, n, rows):  # the reader's check of the times, a block at a time
-        first = max(a - 1, 0)  # with the previous block's last time: a step back across blocks too
-        _common.check_time(path, lay.t(first, min(n, a + rows)), first_sample=first)
-        _drop_pages(lay.arr)
+    _check_times(path, n, rows, lay.t, lay.arr)
     t0 = float(lay.t(0, 1)[0])  # the origin of times in another unit (as the whole file's first)
 
     def own(x):  # the block's own copy: a view of the map copied, a converted column (float32) as it is
@@ -195,13 +192,30 @@ def _npy(path, rows, opts) -> Chunked:
         return _common.in_units(path, rec, **units, t0=t0)
 
     block(0, 1)  # unknown units refused here, before any analysis
+    return Chunked.numbered(str(path), "npy", lay.names, n, _mapped_blocks(n, rows, block, lay.arr))
 
+
+def _check_times(path, n: int, rows: int, times, mapped, **where) -> None:
+    """The reader's check of ``n`` times, ``times(a, b)`` a block of ``rows`` at a time, each with
+    the previous block's last time (a step back across blocks too) and the whole file's sample
+    numbers; the pages of the map behind ``mapped`` dropped after each block."""
+    from imunoise.analysis.io import _common
+
+    for a in range(0, n, rows):
+        first = max(a - 1, 0)
+        _common.check_time(path, times(first, min(n, a + rows)), first_sample=first, **where)
+        _drop_pages(mapped)
+
+
+def _mapped_blocks(n: int, rows: int, block, mapped):
+    """``Chunked.numbered``'s ``from_row`` for ``n`` rows of a memory map in blocks of ``rows``
+    (``block(a, b)``: rows a:b as a recording), the map's pages dropped after each block."""
     def from_row(row):
         for a in range(min(row, n) // rows * rows, n, rows):
             yield a, block(a, min(n, a + rows))
-            _drop_pages(lay.arr)
+            _drop_pages(mapped)
 
-    return Chunked.numbered(str(path), "npy", lay.names, n, from_row)
+    return from_row
 
 
 def interp_across(x: np.ndarray, v: np.ndarray, ok: np.ndarray, before, after) -> np.ndarray:
@@ -242,30 +256,17 @@ def _npy_named(path, rows, fields: dict, units: dict) -> "Chunked | None":
     ns0 = None
     if ns:
         if tcol.dtype.kind == "f":  # a NaN must not become an integer: the reader's check of t_ns first
-            for a in range(0, n, rows):
-                lo = max(a - 1, 0)
-                _common.check_time(path, tcol[lo:min(n, a + rows)], column=tkey, first_sample=lo)
-                _drop_pages(tcol)
+            _check_times(path, n, rows, lambda a, b: tcol[a:b], tcol, column=tkey)
         ns0 = np.int64(tcol[0])
     first = from_named(path, part(0, min(n, 2)), npy.NAME, names=names)  # what the reader refuses, refused here
-    for a in range(0, n, rows):  # the reader's check of the times, a block at a time (lines as the whole's)
-        lo = max(a - 1, 0)
-        t = part(lo, min(n, a + rows))["t" if ns else tkey]
-        _common.check_time(path, t.astype(np.float64, copy=False), first_sample=lo)
-        _drop_pages(tcol)
+    _check_times(path, n, rows, lambda a, b: part(a, b)["t" if ns else tkey].astype(np.float64, copy=False), tcol)
     t0 = float(np.float64(tcol[0])) if not ns else None  # the origin of times in another unit (the file's first)
 
     def block(a, b):
         return _common.in_units(path, from_named(path, part(a, b), npy.NAME, names=names), **units, t0=t0)
 
     block(0, 1)  # unknown units refused here, before any analysis
-
-    def from_row(row):
-        for a in range(min(row, n) // rows * rows, n, rows):
-            yield a, block(a, min(n, a + rows))
-            _drop_pages(tcol)
-
-    return Chunked.numbered(str(path), "npy", tuple(first.channels), n, from_row)
+    return Chunked.numbered(str(path), "npy", tuple(first.channels), n, _mapped_blocks(n, rows, block, tcol))
 
 
 def _drop_pages(view) -> None:
@@ -275,9 +276,9 @@ def _drop_pages(view) -> None:
     would end with the whole file resident (issue #23: memory flat whatever the length)."""
     import mmap
 
-    a = view
-    while a is not None and not isinstance(a, mmap.mmap):
-        a = getattr(a, "_mmap", None) or getattr(a, "base", None)
+    from imunoise.analysis._memory import mapping_of
+
+    a = mapping_of(view)
     if a is not None and hasattr(a, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
         try:
             a.madvise(mmap.MADV_DONTNEED)

@@ -474,8 +474,7 @@ def _welch(y: np.ndarray, rate: float, nper: int):
 
     # the channels on the kernels' threads: numpy's transforms release the GIL, and the other
     # core is idle here (the checks of the 12 h, 200 Hz bench file: 31 -> ~20 ms)
-    workers = 1 if y.shape[0] * y.shape[1] < (1 << 20) else min(_dk.default_workers(), y.shape[1])
-    _dk._run(column, [(j,) for j in range(y.shape[1])], workers)
+    _dk._run(column, [(j,) for j in range(y.shape[1])], _dk._nworkers(y.size, None))
     return np.arange(nf) * rate / nper, P
 
 

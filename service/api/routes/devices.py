@@ -143,7 +143,9 @@ _NOT_ENDED = ("recording", "pending", "stopping", "uploading")
 
 
 def _last_runs(session, ids: list[int]) -> dict[int, Run]:
-    """device id -> its newest recording that has ended, for all of ``ids`` in one query."""
+    """device id -> its newest recording that has ended, for all of ``ids`` in one query: its
+    figures stand in for the live ones on an idle device's card (an upload has no counters, rate
+    or temperature of the device's own)."""
     if not ids:
         return {}
     newest = (select(func.max(Run.id)).where(Run.device_id.in_(ids), Run.kind == "recording",
@@ -158,12 +160,6 @@ def _last_run_out(run: Run | None) -> DeviceLastRun | None:
     return DeviceLastRun(id=run.id, state=run.state, started_at=run.started_at, stopped_at=run.stopped_at,
                          samples=run.samples, rate_hz=run.rate_hz, duration_s=run.duration_s, counters=run.counters,
                          temperature=last_temperature(run))
-
-
-def last_run_of(session, dev: Device) -> DeviceLastRun | None:
-    """The device's newest recording that has ended: its figures stand in for the live ones on an
-    idle device's card (an upload has no counters, rate or temperature of the device's own)."""
-    return _last_run_out(_last_runs(session, [dev.id]).get(dev.id))
 
 
 def outs(session, devs) -> list[DeviceOut]:
@@ -186,9 +182,6 @@ def outs(session, devs) -> list[DeviceOut]:
 
 def out(session, dev: Device) -> DeviceOut:
     return outs(session, [dev])[0]
-
-
-device_out = out
 
 
 @router.get("", response_model=list[DeviceOut])
